@@ -1,0 +1,1 @@
+pm_add_layer(data DEPS pm_tensor hdf5::hdf5)

@@ -1,0 +1,28 @@
+// Single-precision GEMM, row-major: C = alpha · op(A) · op(B) + beta · C.
+//   op(A) is M×K: A itself (row stride lda ≥ K) or, with trans_a, the transpose of a K×M matrix
+//   (lda ≥ M). op(B) is K×N: B (ldb ≥ N) or, with trans_b, the transpose of an N×K matrix (ldb ≥ K).
+//   C is M×N with row stride ldc ≥ N. With beta == 0, C is written without being read.
+// sgemm is the packed, blocked kernel with an xsimd register-tile micro-kernel, parallel over output
+// blocks with OpenMP. No reduction over K is split across threads, so the bits of C do not depend on
+// the thread count. sgemm_ref is the naive triple loop that tests compare against.
+// Not here: bias or activation epilogues (ops/matmul.cpp applies those).
+#pragma once
+
+#include <cstdint>
+
+namespace pm::kernels {
+
+void sgemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+           int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
+
+// `batch` independent GEMMs; matrix i starts at A + i*stride_a, B + i*stride_b, C + i*stride_c.
+// Parallel over the batch and the output blocks together, with the same bit-exactness guarantee.
+void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
+                   const float* A, int64_t lda, int64_t stride_a, const float* B, int64_t ldb, int64_t stride_b,
+                   float beta, float* C, int64_t ldc, int64_t stride_c);
+
+// Reference: the naive triple loop, accumulating in double. The oracle for tests.
+void sgemm_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+               int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
+
+}  // namespace pm::kernels

@@ -1,0 +1,83 @@
+// Philox-4x32-10 (Salmon et al., "Parallel random numbers: as easy as 1, 2, 3", SC'11) and the
+// draws built on it. Normals use Box-Muller on pairs of words; each counter gives four values.
+#include "tensor/random.h"
+
+#include <cmath>
+
+#include "tensor/parallel.h"
+
+namespace pm {
+
+std::array<uint32_t, 4> philox4x32(uint64_t counter_lo, uint64_t counter_hi, uint64_t key) {
+  constexpr uint32_t kM0 = 0xD2511F53u, kM1 = 0xCD9E8D57u, kW0 = 0x9E3779B9u, kW1 = 0xBB67AE85u;
+  uint32_t c0 = static_cast<uint32_t>(counter_lo), c1 = static_cast<uint32_t>(counter_lo >> 32);
+  uint32_t c2 = static_cast<uint32_t>(counter_hi), c3 = static_cast<uint32_t>(counter_hi >> 32);
+  uint32_t k0 = static_cast<uint32_t>(key), k1 = static_cast<uint32_t>(key >> 32);
+  for (int round = 0; round < 10; ++round) {
+    const uint64_t p0 = static_cast<uint64_t>(kM0) * c0, p1 = static_cast<uint64_t>(kM1) * c2;
+    const uint32_t n0 = static_cast<uint32_t>(p1 >> 32) ^ c1 ^ k0;
+    const uint32_t n2 = static_cast<uint32_t>(p0 >> 32) ^ c3 ^ k1;
+    c1 = static_cast<uint32_t>(p1);
+    c3 = static_cast<uint32_t>(p0);
+    c0 = n0;
+    c2 = n2;
+    k0 += kW0;
+    k1 += kW1;
+  }
+  return {c0, c1, c2, c3};
+}
+
+namespace {
+// A uniform float in (0, 1] from 24 random bits (never 0, so log() is safe).
+inline float to_unit_open0(uint32_t w) { return (static_cast<float>(w >> 8) + 1.0f) * (1.0f / 16777216.0f); }
+// A uniform float in [0, 1).
+inline float to_unit(uint32_t w) { return static_cast<float>(w >> 8) * (1.0f / 16777216.0f); }
+
+// Calls f(counter_index, words) for each counter covering n values; value i uses word i % 4 of
+// counter i / 4. Parallel over counters: each counter's words depend only on its index.
+template <class F>
+void for_counters(uint64_t first, uint64_t key, int64_t n, F&& f) {
+  const int64_t counters = (n + 3) / 4;
+  parallel_for(counters, 4096, [&](int64_t lo, int64_t hi) {
+    for (int64_t c = lo; c < hi; ++c) f(c, philox4x32(first + static_cast<uint64_t>(c), 0, key));
+  });
+}
+}  // namespace
+
+uint64_t Generator::take(int64_t n) {
+  const uint64_t first = offset_;
+  offset_ += static_cast<uint64_t>((n + 3) / 4);
+  return first;
+}
+
+void Generator::normal(float* out, int64_t n) {
+  for_counters(take(n), seed_, n, [&](int64_t c, std::array<uint32_t, 4> w) {
+    float v[4];
+    for (int pair = 0; pair < 2; ++pair) {
+      const float r = std::sqrt(-2.0f * std::log(to_unit_open0(w[2 * pair])));
+      const float theta = 6.28318530717958647692f * to_unit(w[2 * pair + 1]);
+      v[2 * pair] = r * std::cos(theta);
+      v[2 * pair + 1] = r * std::sin(theta);
+    }
+    for (int j = 0; j < 4 && 4 * c + j < n; ++j) out[4 * c + j] = v[j];
+  });
+}
+
+void Generator::uniform(float* out, int64_t n) {
+  for_counters(take(n), seed_, n, [&](int64_t c, std::array<uint32_t, 4> w) {
+    for (int j = 0; j < 4 && 4 * c + j < n; ++j) out[4 * c + j] = to_unit(w[j]);
+  });
+}
+
+void Generator::bernoulli(float* out, int64_t n, float keep_prob) {
+  for_counters(take(n), seed_, n, [&](int64_t c, std::array<uint32_t, 4> w) {
+    for (int j = 0; j < 4 && 4 * c + j < n; ++j) out[4 * c + j] = to_unit(w[j]) < keep_prob ? 1.0f : 0.0f;
+  });
+}
+
+uint64_t Generator::next_u64() {
+  const auto w = philox4x32(take(4), 0, seed_);
+  return (static_cast<uint64_t>(w[0]) << 32) | w[1];
+}
+
+}  // namespace pm

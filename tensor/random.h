@@ -1,0 +1,35 @@
+// Counter-based random numbers (Philox-4x32-10). A draw of n values from (seed, offset) computes
+// value i from counter (offset + i / 4) alone, so the numbers never depend on the thread count or
+// on how the work is split. Each draw advances the offset past the counters it used.
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+namespace pm {
+
+// One Philox-4x32-10 block: four 32-bit random words from a 128-bit counter and a 64-bit key.
+std::array<uint32_t, 4> philox4x32(uint64_t counter_lo, uint64_t counter_hi, uint64_t key);
+
+class Generator {
+ public:
+  explicit Generator(uint64_t seed = 0) : seed_(seed) {}
+  uint64_t seed() const { return seed_; }
+  uint64_t offset() const { return offset_; }
+  void set_state(uint64_t seed, uint64_t offset) { seed_ = seed, offset_ = offset; }
+
+  // Fill out[0..n) with N(0, 1), U[0, 1), or Bernoulli(keep_prob) as 1/0.
+  void normal(float* out, int64_t n);
+  void uniform(float* out, int64_t n);
+  void bernoulli(float* out, int64_t n, float keep_prob);
+  // One uniform 64-bit value, for seeding and shuffling.
+  uint64_t next_u64();
+
+ private:
+  // Reserves the counters for n values (4 per counter) and returns the first.
+  uint64_t take(int64_t n);
+  uint64_t seed_;
+  uint64_t offset_ = 0;
+};
+
+}  // namespace pm
