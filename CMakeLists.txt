@@ -29,7 +29,9 @@ target_include_directories(pm_xsimd SYSTEM INTERFACE ${pm_xsimd_inc})
 
 # Flags every priormdm target gets.
 add_library(pm_flags INTERFACE)
-target_compile_options(pm_flags INTERFACE -Wall -Wextra -Wno-unused-parameter)
+# GCC 12 reports false "maybe uninitialized" warnings inside its own AVX-512 intrinsic headers
+# when xsimd inlines them; the warning is off so that PRIORMDM_WERROR stays usable.
+target_compile_options(pm_flags INTERFACE -Wall -Wextra -Wno-unused-parameter -Wno-maybe-uninitialized)
 if(PRIORMDM_NATIVE)
   target_compile_options(pm_flags INTERFACE -march=native)
 endif()
