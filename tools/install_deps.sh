@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Installs what priormdm needs from Debian 12's packages, and nothing else: the build tools and the
+# libraries of the design card. Idempotent: it installs only what is missing and says what.
+#   --peers  also installs the speed and parity peers (python3-torch, python3-h5py, nodejs, npm)
+#            used by bench/ and tests/parity/make_fixtures.py; the build and the tests do not need them.
+set -euo pipefail
+packages=(cmake g++ make git pkg-config libxsimd-dev libhdf5-dev libcli11-dev libgtest-dev libbenchmark-dev
+          nlohmann-json3-dev)
+if [ "${1:-}" = "--peers" ]; then
+  packages+=(python3-torch python3-h5py python3-numpy nodejs npm)
+fi
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install_deps: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+echo "install_deps: installing ${missing[*]}"
+sudo=""
+[ "$(id -u)" -eq 0 ] || sudo="sudo"
+$sudo apt-get update -qq
+DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+echo "install_deps: done"
