@@ -25,4 +25,12 @@ void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t
 void sgemm_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
                int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
 
+// Scalar shadow of sgemm: the same operations in the same order for every element (an fma per k
+// inside each K block of sgemm_k_block(K) terms, the blocks added onto C in order), so with
+// hardware FMA sgemm matches it bit for bit. Slow; for tests only.
+void sgemm_blocked_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
+                       int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
+// The K block length sgemm uses for a reduction over K.
+int64_t sgemm_k_block(int64_t K);
+
 }  // namespace pm::kernels

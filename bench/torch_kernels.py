@@ -1,0 +1,81 @@
+#!/usr/bin/python3
+"""PyTorch's side of bench/compare_kernels.sh: the kernels of bench/bench_kernels.cpp on the same
+shapes, under the same benchmark names, one JSON object per line:
+    {"name": "BM_sgemm/M:394/K:512/N:1024", "impl": "onednn", "GFLOP/s": 212.3, "time_us": 1946.1, ...}
+Each shape is timed two ways:
+  impl "torch":  the plain call (F.linear, torch.mm, torch.bmm). Debian's python3-torch sends fp32 GEMM
+                 to the system BLAS, which on a stock install is the netlib reference: slow.
+  impl "onednn": the same product through oneDNN (the mkldnn tensors of torch.utils.mkldnn), with the
+                 weight reordered once up front as inference with to_mkldnn does. The peer worth beating.
+Not a test: it checks nothing about priormdm, it only times PyTorch.
+
+Usage: bench/torch_kernels.py [--threads 2] [--repeats 30] [--filter REGEX]
+"""
+import argparse
+import json
+import re
+import time
+
+import torch
+
+
+def best_time(fn, repeats, min_seconds=0.3, max_seconds=3.0):
+    """Best-of timing after a warm-up: `repeats` runs and at least min_seconds, but stops after
+    max_seconds (the netlib-BLAS path takes seconds per call on the big shape)."""
+    fn()
+    best, runs, start = float("inf"), 0, time.perf_counter()
+    while True:
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+        runs += 1
+        elapsed = time.perf_counter() - start
+        if (runs >= repeats and elapsed >= min_seconds) or elapsed >= max_seconds:
+            return best
+
+
+def mkldnn_linear(x, w):
+    return torch._C._nn.mkldnn_linear(x, w, None)
+
+
+def gemm_cases():
+    """(name, impl, flops, fn): the GEMM section of bench_kernels.cpp."""
+    g = torch.Generator().manual_seed(0)
+    for m, k, n in [(394, 512, 1024), (394, 512, 1536), (12608, 512, 1024)]:
+        flops = 2.0 * m * n * k
+        x = torch.randn(m, k, generator=g)
+        w = torch.randn(n, k, generator=g)  # (N, K): the linear-layer weight, C = x · wᵀ
+        xm, wm = x.to_mkldnn(), w.to_mkldnn()
+        yield f"BM_sgemm/M:{m}/K:{k}/N:{n}", "torch", flops, lambda x=x, w=w: torch.nn.functional.linear(x, w)
+        yield f"BM_sgemm/M:{m}/K:{k}/N:{n}", "onednn", flops, lambda xm=xm, wm=wm: mkldnn_linear(xm, wm)
+        wt = w.t().contiguous()  # (K, N); oneDNN's linear reorders the weight anyway, so it has no nn variant
+        yield f"BM_sgemm_nn/M:{m}/K:{k}/N:{n}", "torch", flops, lambda x=x, wt=wt: torch.mm(x, wt)
+    b, m, k, n = 8, 197, 128, 197
+    flops = 2.0 * b * m * n * k
+    q = torch.randn(b, m, k, generator=g)
+    kk = torch.randn(b, n, k, generator=g)
+    yield f"BM_sgemm_batched/B:{b}/M:{m}/K:{k}/N:{n}", "torch", flops, lambda: torch.bmm(q, kk.transpose(1, 2))
+    # oneDNN has no fp32 batched entry in this torch: one linear per item, operands converted up front.
+    qm, km = [q[i].to_mkldnn() for i in range(b)], [kk[i].to_mkldnn() for i in range(b)]
+    yield (f"BM_sgemm_batched/B:{b}/M:{m}/K:{k}/N:{n}", "onednn", flops,
+           lambda: [mkldnn_linear(qm[i], km[i]) for i in range(b)])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--filter", default=".")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    with torch.no_grad():
+        for name, impl, flops, fn in gemm_cases():
+            if not re.search(args.filter, name):
+                continue
+            t = best_time(fn, args.repeats)
+            print(json.dumps({"name": name, "impl": impl, "GFLOP/s": round(flops / t / 1e9, 2), "time_us": round(t * 1e6, 1),
+                              "threads": args.threads, "torch": torch.__version__}), flush=True)
+
+
+if __name__ == "__main__":
+    main()

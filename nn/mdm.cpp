@@ -1,0 +1,131 @@
+// MDM's forward pass (spec §1.2). Dimension letters: B, T frames, F features, D width.
+#include "nn/mdm.h"
+
+namespace pm::nn {
+
+namespace {
+template <class V>
+void read(const nlohmann::json& j, const char* key, V& out) {
+  if (!j.contains(key)) return;
+  try {
+    out = j.at(key).get<V>();
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(std::string("MDM config: key '") + key + "' has the wrong type (" + j.at(key).type_name() + ")");
+  }
+}
+const char* kKnownKeys[] = {"arch", "latent_dim", "layers", "heads", "ff_size", "dropout", "activation", "njoints",
+                            "nfeats", "data_rep", "cond_mode", "dataset", "clip_dim", "cond_mask_prob",
+                            "mask_frames", "norm_first"};
+}  // namespace
+
+nlohmann::json MdmConfig::to_json() const {
+  nlohmann::json j = extra.is_object() ? extra : nlohmann::json::object();
+  j["arch"] = arch;
+  j["latent_dim"] = latent_dim;
+  j["layers"] = layers;
+  j["heads"] = heads;
+  j["ff_size"] = ff_size;
+  j["dropout"] = dropout;
+  j["activation"] = activation;
+  j["njoints"] = njoints;
+  j["nfeats"] = nfeats;
+  j["data_rep"] = data_rep;
+  j["cond_mode"] = cond_mode;
+  j["dataset"] = dataset;
+  j["clip_dim"] = clip_dim;
+  j["cond_mask_prob"] = cond_mask_prob;
+  j["mask_frames"] = mask_frames;
+  j["norm_first"] = norm_first;
+  return j;
+}
+
+MdmConfig MdmConfig::from_json(const nlohmann::json& j) {
+  PM_CHECK(j.is_object(), "MDM config: expected a JSON object, got ", j.type_name());
+  MdmConfig c;
+  read(j, "arch", c.arch);
+  read(j, "latent_dim", c.latent_dim);
+  read(j, "layers", c.layers);
+  read(j, "heads", c.heads);
+  read(j, "ff_size", c.ff_size);
+  read(j, "dropout", c.dropout);
+  read(j, "activation", c.activation);
+  read(j, "njoints", c.njoints);
+  read(j, "nfeats", c.nfeats);
+  read(j, "data_rep", c.data_rep);
+  read(j, "cond_mode", c.cond_mode);
+  read(j, "dataset", c.dataset);
+  read(j, "clip_dim", c.clip_dim);
+  read(j, "cond_mask_prob", c.cond_mask_prob);
+  read(j, "mask_frames", c.mask_frames);
+  read(j, "norm_first", c.norm_first);
+  c.extra = j;
+  for (const char* k : kKnownKeys) c.extra.erase(k);
+  PM_CHECK(c.arch == "trans_enc", "MDM config: arch '", c.arch, "' is not supported (expected trans_enc)");
+  PM_CHECK(c.latent_dim > 0 && c.heads > 0 && c.latent_dim % c.heads == 0, "MDM config: latent_dim ", c.latent_dim,
+           " must be a positive multiple of heads ", c.heads);
+  PM_CHECK(c.layers > 0 && c.ff_size > 0 && c.njoints > 0 && c.nfeats > 0 && c.clip_dim > 0,
+           "MDM config: layers, ff_size, njoints, nfeats and clip_dim must be positive");
+  PM_CHECK(c.dropout >= 0.0f && c.dropout < 1.0f, "MDM config: dropout must be in [0, 1), got ", c.dropout);
+  PM_CHECK(c.cond_mask_prob >= 0.0f && c.cond_mask_prob <= 1.0f, "MDM config: cond_mask_prob must be in [0, 1], got ",
+           c.cond_mask_prob);
+  PM_CHECK(c.cond_mode == "text" || c.cond_mode == "no_cond", "MDM config: cond_mode '", c.cond_mode,
+           "' is not supported (expected text or no_cond)");
+  parse_activation(c.activation);
+  return c;
+}
+
+Mdm::Mdm(const MdmConfig& c, Generator& init) : config(c) {
+  const int64_t D = c.latent_dim;
+  auto& input_process = register_module("input_process", std::make_unique<ModuleList>());
+  pose_embedding = &input_process.add_named("poseEmbedding", std::make_unique<Linear>(c.input_feats(), D, init));
+  sequence_pos_encoder = &register_module("sequence_pos_encoder", std::make_unique<PositionalEncoding>(D, c.dropout));
+  EncoderLayerOptions lo;
+  lo.d = D;
+  lo.heads = c.heads;
+  lo.ff = c.ff_size;
+  lo.dropout = c.dropout;
+  lo.activation = parse_activation(c.activation);
+  lo.norm_first = c.norm_first;
+  encoder = &register_module("seqTransEncoder", std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers), init));
+  embed_timestep = &register_module("embed_timestep", std::make_unique<TimestepEmbedder>(D, *sequence_pos_encoder, init));
+  embed_text = c.cond_mode == "text" ? &register_module("embed_text", std::make_unique<Linear>(c.clip_dim, D, init)) : nullptr;
+  auto& output_process = register_module("output_process", std::make_unique<ModuleList>());
+  pose_final = &output_process.add_named("poseFinal", std::make_unique<Linear>(D, c.input_feats(), init));
+}
+
+Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond,
+                    const std::vector<int64_t>& lengths) const {
+  const int64_t F = config.input_feats(), D = config.latent_dim;
+  PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == F, "MDM: expected x_t of shape (B, T, ", F, "), got ", x_t.shape());
+  const int64_t B = x_t.size(0), T = x_t.size(1);
+  PM_CHECK(t.shape == Shape{B}, "MDM: expected timesteps of shape [", B, "], got ", t.shape);
+  PM_CHECK(T + 1 <= sequence_pos_encoder->pe.size(0), "MDM: ", T, " frames exceed the positional table");
+  Tensor emb = embed_timestep->forward(t);  // (B, D)
+  if (embed_text) {
+    PM_CHECK(text.defined() && text.shape() == (Shape{B, config.clip_dim}), "MDM: expected a text embedding of shape [",
+             B, ", ", config.clip_dim, "], got ", text.defined() ? text.shape().str() : "none");
+    PM_CHECK(uncond.empty() || static_cast<int64_t>(uncond.size()) == B, "MDM: expected ", B, " uncond flags, got ",
+             uncond.size());
+    // mask_cond: a row keeps its condition unless forced unconditional or, in training, dropped
+    // with probability cond_mask_prob.
+    Tensor keep = Tensor::ones(Shape{B, 1});
+    if (training() && config.cond_mask_prob > 0.0f) generator().bernoulli(keep.data(), B, 1.0f - config.cond_mask_prob);
+    for (int64_t b = 0; b < static_cast<int64_t>(uncond.size()); ++b)
+      if (uncond[b]) keep.data()[b] = 0.0f;
+    emb = add(emb, embed_text->forward(mask_mul(text, keep)));
+  }
+  Tensor x = pose_embedding->forward(x_t);                           // (B, T, D)
+  Tensor seq = concat({emb.reshape(Shape{B, 1, D}), x}, 1);          // (B, T+1, D)
+  seq = sequence_pos_encoder->forward(seq);
+  Tensor kpm;
+  if (config.mask_frames) {
+    PM_CHECK(static_cast<int64_t>(lengths.size()) == B, "MDM: mask_frames needs ", B, " lengths, got ", lengths.size());
+    kpm = Tensor::zeros(Shape{B, T + 1});  // the condition token (position 0) is never masked
+    for (int64_t b = 0; b < B; ++b)
+      for (int64_t f = lengths[b]; f < T; ++f) kpm.data()[b * (T + 1) + 1 + f] = 1.0f;
+  }
+  Tensor h = encoder->forward(seq, Tensor(), kpm);                   // (B, T+1, D)
+  return pose_final->forward(narrow(h, 1, 1, T));                    // (B, T, F)
+}
+
+}  // namespace pm::nn

@@ -1,0 +1,62 @@
+// MDM (trans_enc), the motion diffusion denoiser of spec §1: it predicts x0 from (x_t, t, text).
+// The text condition (already encoded, clip_dim wide) is added to the timestep token; there is no
+// cross-attention. Inputs and outputs are frames-major, (B, T, F).
+// Not here: the text encoder (the caller passes embeddings), diffusion (infer/), files (checkpoint.h).
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "nn/layers.h"
+
+namespace pm::nn {
+
+// The model half of args.json, with the fields it leaves implicit made explicit.
+struct MdmConfig {
+  std::string arch = "trans_enc";
+  int64_t latent_dim = 512, layers = 8, heads = 4, ff_size = 1024;
+  float dropout = 0.1f;
+  std::string activation = "gelu";
+  int64_t njoints = 263, nfeats = 1;
+  std::string data_rep = "hml_vec", cond_mode = "text", dataset = "humanml";
+  int64_t clip_dim = 512;
+  float cond_mask_prob = 0.1f;
+  bool mask_frames = false;  // key-padding mask over padded frames (not in the original checkpoints)
+  bool norm_first = false;
+  nlohmann::json extra;      // every other args.json key, kept so a round trip loses nothing
+
+  int64_t input_feats() const { return njoints * nfeats; }
+  nlohmann::json to_json() const;
+  // Throws a pm::Error naming the key for a missing, mistyped or unsupported value.
+  static MdmConfig from_json(const nlohmann::json& j);
+};
+
+class Mdm : public Module {
+ public:
+  Mdm(const MdmConfig& c, Generator& init);
+
+  // x_t (B, T, F); t (B) in [0, 5000); text (B, clip_dim), or undefined for cond_mode "no_cond";
+  // uncond (B) 1 = drop the condition for that row (CFG's unconditional half); lengths (B) are
+  // only read with mask_frames. Returns x0 (B, T, F). In training mode each row's condition is
+  // also dropped with probability cond_mask_prob.
+  Tensor forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond = {},
+                 const std::vector<int64_t>& lengths = {}) const;
+
+  // The state-dict names whose absence a loader may repair (the two pe tables).
+  static std::vector<std::string> regenerable_keys() {
+    return {"sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"};
+  }
+
+  MdmConfig config;
+  Linear* pose_embedding;   // input_process.poseEmbedding
+  PositionalEncoding* sequence_pos_encoder;
+  TransformerEncoder* encoder;  // seqTransEncoder
+  TimestepEmbedder* embed_timestep;
+  Linear* embed_text;
+  Linear* pose_final;       // output_process.poseFinal
+};
+
+}  // namespace pm::nn
