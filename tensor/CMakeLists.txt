@@ -1,1 +1,1 @@
-pm_add_layer(tensor DEPS OpenMP::OpenMP_CXX pm_xsimd)
+pm_add_layer(tensor DEPS OpenMP::OpenMP_CXX pm_xsimd hdf5::hdf5)

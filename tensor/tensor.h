@@ -31,7 +31,13 @@ class Storage {
  private:
   float* data_ = nullptr;
   int64_t size_ = 0;
+  size_t bytes_ = 0;  // capacity, a size class of the buffer cache
 };
+
+// Large freed buffers are cached for reuse (see tensor.cpp). These return the cache to the system
+// and report its size.
+void release_cached_buffers();
+size_t cached_buffer_bytes();
 
 struct TensorImpl {
   std::shared_ptr<Storage> storage;

@@ -39,8 +39,8 @@ def run_case(f, name, kind, config, module, inputs, forward, param_prefix="", sk
     g.attrs["config"] = json.dumps(config)
     g.attrs["kind"] = kind
     module.eval()
-    for t in inputs.values():
-        if torch.is_tensor(t) and t.dtype == torch.float32:
+    for k, t in inputs.items():
+        if torch.is_tensor(t) and t.dtype == torch.float32 and "mask" not in k:  # masks are constants
             t.requires_grad_(True)
     out = forward(module, inputs)
     r = torch.randn_like(out)

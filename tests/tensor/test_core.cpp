@@ -145,3 +145,28 @@ TEST(Autograd, DeepChainHasNoRecursionLimit) {
 
 }  // namespace
 }  // namespace pm
+
+namespace pm {
+namespace {
+
+TEST(Tensor, LargeBuffersAreReusedFromTheCache) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "the cache is off under AddressSanitizer";
+#endif
+  release_cached_buffers();
+  const float* first;
+  {
+    Tensor a = Tensor::zeros(Shape{1 << 20});  // 4 MiB
+    first = a.data();
+  }
+  EXPECT_GE(cached_buffer_bytes(), size_t{4} << 20);
+  Tensor b = Tensor::empty(Shape{1 << 20});
+  EXPECT_EQ(b.data(), first);
+  EXPECT_EQ(cached_buffer_bytes(), 0u);
+  Tensor small = Tensor::zeros(Shape{100});  // small buffers bypass the cache
+  EXPECT_EQ(cached_buffer_bytes(), 0u);
+  release_cached_buffers();
+}
+
+}  // namespace
+}  // namespace pm
