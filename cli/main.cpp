@@ -7,6 +7,7 @@
 #include <fstream>
 #include <string>
 
+#include "infer/denoise_file.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
 
@@ -40,6 +41,16 @@ int main(int argc, char** argv) {
 
   auto* info = app.add_subcommand("info", "Print the build: CPU, threads and SIMD target");
 
+  std::string ckpt, in_path, out_path;
+  auto* denoise = app.add_subcommand("denoise", "Run the denoiser once (eval mode) and write its x0 prediction: "
+                                                "the parity harness for converted checkpoints");
+  denoise->add_option("--checkpoint", ckpt, "Model checkpoint (.h5)")->required()->check(CLI::ExistingFile);
+  denoise->add_option("--input", in_path, "IN.h5 with x_t [B,T,F], t int64 [B], text_embedding [B,clip_dim], "
+                                          "optional uncond uint8 [B]")
+      ->required()
+      ->check(CLI::ExistingFile);
+  denoise->add_option("--output", out_path, "OUT.h5 to write x0 [B,T,F] into")->required();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -47,6 +58,11 @@ int main(int argc, char** argv) {
   }
   try {
     if (threads > 0) pm::set_num_threads(threads);
+    if (denoise->parsed()) {
+      pm::infer::denoise_file(ckpt, in_path, out_path);
+      std::printf("wrote %s\n", out_path.c_str());
+      return 0;
+    }
     if (info->parsed() || app.get_subcommands().empty()) {
       if (app.get_subcommands().empty()) {
         std::printf("%s", app.help().c_str());

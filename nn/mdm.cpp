@@ -1,6 +1,8 @@
 // MDM's forward pass (spec §1.2). Dimension letters: B, T frames, F features, D width.
 #include "nn/mdm.h"
 
+#include <cmath>
+
 namespace pm::nn {
 
 namespace {
@@ -126,6 +128,48 @@ Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text,
   }
   Tensor h = encoder->forward(seq, Tensor(), kpm);                   // (B, T+1, D)
   return pose_final->forward(narrow(h, 1, 1, T));                    // (B, T, F)
+}
+
+namespace {
+void check_pe_table(const Tensor& stored, const std::string& key, const std::string& path) {
+  const Tensor want = PositionalEncoding::make_table(stored.size(0), stored.size(2));
+  double worst = 0.0;
+  int64_t at = 0;
+  for (int64_t i = 0; i < stored.numel(); ++i) {
+    const double d = std::abs(static_cast<double>(stored.data()[i]) - want.data()[i]);
+    if (d > worst) worst = d, at = i;
+  }
+  PM_CHECK(worst <= 1e-3, path, ": ", key, " is not MDM's sinusoidal table (differs by ", worst, " at position ",
+           at / stored.size(2), ", channel ", at % stored.size(2), "; expected at most 1e-3)");
+}
+}  // namespace
+
+std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out) {
+  Checkpoint ck = load_checkpoint(path);
+  MdmConfig cfg;
+  try {
+    cfg = MdmConfig::from_json(ck.config);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  Generator init(0);  // every parameter is overwritten by the load
+  auto m = std::make_unique<Mdm>(cfg, init);
+  m->load_state_dict(ck.state_dict, Mdm::regenerable_keys(), path);
+  for (const auto& [key, t] : ck.state_dict)
+    for (const auto& pe_key : Mdm::regenerable_keys())
+      if (key == pe_key) check_pe_table(t, key, path);
+  // Both names refer to one table; a file holding both keeps the last one read.
+  if (ckpt_out) *ckpt_out = std::move(ck);
+  return m;
+}
+
+void save_mdm(const std::string& path, const Mdm& m, const NamedTensors& optimizer, int64_t step) {
+  Checkpoint ck;
+  ck.state_dict = m.state_dict();
+  ck.config = m.config.to_json();
+  ck.optimizer = optimizer;
+  ck.step = step;
+  save_checkpoint(path, ck);
 }
 
 }  // namespace pm::nn

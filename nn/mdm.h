@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "nn/checkpoint.h"
 #include "nn/layers.h"
 
 namespace pm::nn {
@@ -58,5 +59,12 @@ class Mdm : public Module {
   Linear* embed_text;
   Linear* pose_final;       // output_process.poseFinal
 };
+
+// MDM checkpoints (nn/checkpoint.h's format). load_mdm builds the model from the file's config,
+// loads the state dict strictly, and checks each stored pe table against the formula (allowing
+// the float32-versus-double differences of spec §0, up to 1e-3) or regenerates it when absent.
+std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out = nullptr);
+// Writes the model's state dict and config (plus any extra config keys, optimizer state, step).
+void save_mdm(const std::string& path, const Mdm& m, const NamedTensors& optimizer = {}, int64_t step = -1);
 
 }  // namespace pm::nn

@@ -5,8 +5,8 @@
 #include <cstring>
 #include <functional>
 #include <map>
-#include <sstream>
 
+#include "nn/checkpoint.h"
 #include "tensor/check.h"
 
 namespace pm::nn {
@@ -71,40 +71,19 @@ NamedTensors Module::state_dict() const {
   return out;
 }
 
-void Module::load_state_dict(const NamedTensors& state, const std::vector<std::string>& optional) {
+void Module::load_state_dict(const NamedTensors& state, const std::vector<std::string>& optional,
+                             const std::string& source) {
   NamedTensors mine = state_dict();
-  std::map<std::string, const Tensor*> given;
-  for (const auto& [name, t] : state) given[name] = &t;
-  std::vector<std::string> missing, mismatched, unexpected;
-  for (const auto& [name, t] : mine) {
-    auto it = given.find(name);
-    if (it == given.end()) {
-      if (std::find(optional.begin(), optional.end(), name) == optional.end()) missing.push_back(name);
-      continue;
-    }
-    if (it->second->shape() != t.shape())
-      mismatched.push_back(name + ": expected " + t.shape().str() + ", got " + it->second->shape().str());
-  }
-  for (const auto& [name, t] : state)
-    if (std::none_of(mine.begin(), mine.end(), [&](const auto& e) { return e.first == name; }))
-      unexpected.push_back(name);
-  if (!missing.empty() || !mismatched.empty() || !unexpected.empty()) {
-    std::ostringstream msg;
-    msg << "load_state_dict: the state does not match the model";
-    auto list = [&](const char* what, const std::vector<std::string>& v) {
-      if (v.empty()) return;
-      msg << "\n  " << what << " (" << v.size() << "):";
-      for (size_t i = 0; i < v.size() && i < 20; ++i) msg << "\n    " << v[i];
-      if (v.size() > 20) msg << "\n    ... and " << v.size() - 20 << " more";
-    };
-    list("missing keys", missing);
-    list("unexpected keys", unexpected);
-    list("shape mismatches", mismatched);
-    throw Error(msg.str());
-  }
+  std::vector<std::pair<std::string, Shape>> expected;
+  for (const auto& [name, t] : mine) expected.emplace_back(name, t.shape());
+  Checkpoint given;
+  given.state_dict = state;
+  check_state_dict(expected, given, source, optional);  // one error listing every problem
+  std::map<std::string, const Tensor*> by_name;
+  for (const auto& [name, t] : state) by_name[name] = &t;
   for (auto& [name, t] : mine) {
-    auto it = given.find(name);
-    if (it == given.end()) continue;
+    auto it = by_name.find(name);
+    if (it == by_name.end()) continue;  // an optional key left as constructed
     std::memcpy(t.data(), it->second->data(), static_cast<size_t>(t.numel()) * sizeof(float));
   }
 }

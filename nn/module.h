@@ -34,10 +34,12 @@ class Module {
   NamedTensors named_parameters() const;
   NamedTensors named_buffers() const;
   NamedTensors state_dict() const;
-  // Copies values from `state` into this module's tensors. Strict: every key must match a
-  // parameter or buffer of the same shape and every parameter must be present; `optional`
-  // keys (buffers that can be regenerated) may be missing. One error lists every problem.
-  void load_state_dict(const NamedTensors& state, const std::vector<std::string>& optional = {});
+  // Copies values from `state` into this module's tensors. Strict (nn::check_state_dict): every
+  // key must match a parameter or buffer of the same shape and every one must be present;
+  // `optional` keys (buffers that can be regenerated) may be missing. One error, labelled with
+  // `source` (a file name), lists every problem.
+  void load_state_dict(const NamedTensors& state, const std::vector<std::string>& optional = {},
+                       const std::string& source = "state dict");
 
   // Marks every parameter whose name starts with `prefix` trainable (true) or frozen (false).
   // Returns how many parameters matched; an empty prefix matches all.

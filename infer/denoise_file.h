@@ -1,0 +1,14 @@
+// The parity harness behind `priormdm denoise`: one eval-mode denoiser call from an HDF5 input
+// file to an HDF5 output file, so users can check a converted checkpoint against PyTorch.
+//   IN.h5:  x_t float32 [B, T, F], t int64 [B], text_embedding float32 [B, clip_dim] (before
+//           masking), optional uncond uint8 [B] (1 = unconditional row).
+//   OUT.h5: x0 float32 [B, T, F].
+#pragma once
+
+#include <string>
+
+namespace pm::infer {
+
+void denoise_file(const std::string& checkpoint, const std::string& in, const std::string& out);
+
+}  // namespace pm::infer
