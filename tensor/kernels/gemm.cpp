@@ -6,16 +6,20 @@
 // register tile, KC the K block, MC×NC the cache block of C that one packed A block and one
 // packed B chunk cover.
 //
-// Loop nest (GotoBLAS/BLIS order), per GEMM:
-//   for jc in N step NC:     pack op(B)[:, jc:jc+NC] for every K block       (all threads share it)
+// Loop nest (GotoBLAS/BLIS order), per job:
+//   for jc in N step NC:     pack op(B)[:, jc:jc+NC], every K block       (L3)
 //     for ic in M step MC:
-//       for pc in K step KC: pack op(A)[ic:ic+MC, pc:pc+KC]                 (all threads share it)
-//         for jr, ir over this thread's NR×MR tiles: micro_kernel → C tile
+//       for pc in K step KC: pack op(A)[ic:ic+MC, pc:pc+KC]              (L2)
+//         for jr, ir over the NR×MR tiles: micro_kernel → C tile         (B micro-panel in L1)
+// A job is one GEMM of a batch, or one rectangle of a GEMM cut for the threads (on tile
+// boundaries, across M or N, never across K). Each job packs what it reads into its thread's
+// scratch, so jobs share nothing: no barriers, and a preempted thread's jobs go to the other one.
 //
-// Bit-exactness: every element of C is produced by the same micro-kernel code on zero-padded
-// panels (an edge tile runs the full MR×NR kernel into a scratch tile), with the k order fixed
-// inside a K block and the K blocks applied to C in increasing order. The K blocking depends on K
-// alone, so neither the thread count nor how tiles are dealt to threads changes a single bit.
+// Bit-exactness: every element of C gets the same arithmetic wherever it sits: an fma per k, in
+// order, inside each K block, from zero-padded panels (edge tiles run kernels of the same lanes
+// into a scratch tile), then alpha·acc + beta·C with the K blocks reaching C in increasing order.
+// The K blocking depends on K alone, so neither the thread count nor the split of M and N among
+// jobs changes a single bit (tests/tensor/test_gemm.cpp checks both, and a scalar shadow).
 #include "tensor/kernels/gemm.h"
 
 #include <algorithm>
@@ -39,6 +43,8 @@ using simd::kWidth;
 // Register tile. With AVX-512 (32 zmm): 12 rows × 2 vectors = 24 accumulators, 2 B loads and 12
 // broadcasts per k, i.e. 24 FMAs per 14 load µops, which keeps both FMA pipes busy while leaving
 // registers for the B vectors. 12 divides the common row counts better than 14 (394 = 33·12 − 2).
+// (Measured on one Zen 5 core: 12×32, 14×32, 10×32, 8×48 and 6×64 all run within 1% of each other,
+// ~92% of FMA peak on 394×512×1024; what is left is packing and edges, not the kernel.)
 // Narrower targets get a tile that fits their 16 registers; there it only has to be correct.
 constexpr int kMR = kWidth >= 16 ? 12 : 6;
 constexpr int kNV = 2;  // vectors per tile row
@@ -46,6 +52,7 @@ constexpr int kNR = kNV * static_cast<int>(kWidth);
 
 // Cache blocking. KC·NR·4 bytes of B micro-panel stay in L1 (256·32·4 = 32 KiB of 48 KiB) while
 // the A block (MC·KC·4 ≤ 512 KiB) streams from L2; the packed B chunk (K·NC·4 ≤ 4 MiB) lives in L3.
+// (KC from 256 to 512 measured the same; 128 and 192 lost 3-5%.)
 constexpr int64_t kKCMax = 256;
 constexpr int64_t kABlockBytes = 512 * 1024;
 constexpr int64_t kBChunkBytes = 4 * 1024 * 1024;
@@ -124,18 +131,63 @@ class Scratch {
   int64_t cap_ = 0;
 };
 
-// Packing buffers of one thread: a B chunk and two A blocks (double-buffered so one barrier per
-// K block suffices, see run_gemm). `shared` serves a GEMM split across the team, `own` the batch
-// items a thread computes alone; keeping them apart lets both live in one call.
+// Packing buffers of one thread: a B chunk and an A block, kept across calls.
 struct ThreadScratch {
-  Scratch b, a0, a1;
+  Scratch b, a;
 };
-thread_local ThreadScratch tls_shared, tls_own;
+thread_local ThreadScratch tls_scratch;
 
 // ---------------------------------------------------------------------------------------------
 // Packing. A block: MR-row micro-panels, each (kl, MR) with the MR values of one k adjacent;
 // rows past M are zero. B chunk: per K block, NR-column micro-panels, each (kl, NR); columns
 // past N are zero. The zeros make edge tiles run the exact same arithmetic as full ones.
+
+// Transposes a 16×16 block: dst[t*ldd + r] = src[r*lds + t] for r < rows (rows ≥ rows are read as
+// zero), t < 16, storing the first `lanes` values of each dst row. The two transposing packs
+// (op(A) = A, op(B) = Bᵀ) spend most of their time here. Scalar reference:
+//   for t < 16: for r < lanes: dst[t*ldd + r] = r < rows ? src[r*lds + t] : 0
+// Only with AVX-512 (kFastTranspose); elsewhere the callers run their scalar loops alone.
+#if defined(__AVX512F__)
+// GCC 12 flags the _mm512_undefined_* inside its own unpack/shuffle intrinsics as uninitialized.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+constexpr bool kFastTranspose = true;
+void transpose16(const float* src, int64_t lds, int rows, float* dst, int64_t ldd, int lanes) {
+  __m512 r[16];
+  for (int i = 0; i < 16; ++i) r[i] = i < rows ? _mm512_loadu_ps(src + i * lds) : _mm512_setzero_ps();
+  // Interleave pairs of rows, then pairs of pairs (within 128-bit lanes): u[4g + c] holds, for the
+  // rows 4g..4g+3, columns c, c+4, c+8, c+12 in its four lanes.
+  __m512 t[16], u[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int g = 0; g < 4; ++g) {
+    const __m512d lo0 = _mm512_castps_pd(t[4 * g]), lo1 = _mm512_castps_pd(t[4 * g + 2]);
+    const __m512d hi0 = _mm512_castps_pd(t[4 * g + 1]), hi1 = _mm512_castps_pd(t[4 * g + 3]);
+    u[4 * g] = _mm512_castpd_ps(_mm512_unpacklo_pd(lo0, lo1));
+    u[4 * g + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(lo0, lo1));
+    u[4 * g + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(hi0, hi1));
+    u[4 * g + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(hi0, hi1));
+  }
+  // Gather lane l of the four groups into one register per column c + 4l.
+  const __mmask16 mask = static_cast<__mmask16>((1u << lanes) - 1);
+  for (int c = 0; c < 4; ++c) {
+    const __m512 s0 = _mm512_shuffle_f32x4(u[c], u[4 + c], 0x88), s1 = _mm512_shuffle_f32x4(u[c], u[4 + c], 0xdd);
+    const __m512 s2 = _mm512_shuffle_f32x4(u[8 + c], u[12 + c], 0x88);
+    const __m512 s3 = _mm512_shuffle_f32x4(u[8 + c], u[12 + c], 0xdd);
+    _mm512_mask_storeu_ps(dst + c * ldd, mask, _mm512_shuffle_f32x4(s0, s2, 0x88));
+    _mm512_mask_storeu_ps(dst + (c + 8) * ldd, mask, _mm512_shuffle_f32x4(s0, s2, 0xdd));
+    _mm512_mask_storeu_ps(dst + (c + 4) * ldd, mask, _mm512_shuffle_f32x4(s1, s3, 0x88));
+    _mm512_mask_storeu_ps(dst + (c + 12) * ldd, mask, _mm512_shuffle_f32x4(s1, s3, 0xdd));
+  }
+}
+#pragma GCC diagnostic pop
+#else
+constexpr bool kFastTranspose = false;
+void transpose16(const float*, int64_t, int, float*, int64_t, int) {}
+#endif
 
 // dst (ceil(mc/MR), kl, MR) ← op(A)[i0:i0+mc, k0:k0+kl]
 void pack_a(const Problem& p, int64_t i0, int64_t mc, int64_t k0, int64_t kl, int64_t panel_begin,
@@ -152,13 +204,18 @@ void pack_a(const Problem& p, int64_t i0, int64_t mc, int64_t k0, int64_t kl, in
         for (int64_t i = rows; i < kMR; ++i) d[k * kMR + i] = 0.0f;
       }
     } else {
-      // op(A)(i, k) = A[i, k]: read each row along k, write with stride MR.
+      // op(A)(i, k) = A[i, k]: a transpose, 16 k at a time while MR ≤ 16, then row by row.
+      int64_t k = 0;
+      if (kFastTranspose && kMR <= 16)
+        for (; k + 16 <= kl; k += 16)
+          transpose16(p.A + row0 * p.lda + k0 + k, p.lda, static_cast<int>(rows), d + k * kMR, kMR, kMR);
+      if (k == kl) continue;
       for (int64_t i = 0; i < rows; ++i) {
         const float* s = p.A + (row0 + i) * p.lda + k0;
-        for (int64_t k = 0; k < kl; ++k) d[k * kMR + i] = s[k];
+        for (int64_t kk = k; kk < kl; ++kk) d[kk * kMR + i] = s[kk];
       }
       for (int64_t i = rows; i < kMR; ++i)
-        for (int64_t k = 0; k < kl; ++k) d[k * kMR + i] = 0.0f;
+        for (int64_t kk = k; kk < kl; ++kk) d[kk * kMR + i] = 0.0f;
     }
   }
 }
@@ -179,14 +236,21 @@ void pack_b_panel(const Problem& p, int64_t j0, int64_t cols, int64_t k0, int64_
     }
     return;
   }
-  // op(B)(k, j) = B[j, k] (the linear-layer layout): a transpose. Read each row of B along k and
-  // write with stride NR; rows are read once and the panel (≤ 32 KiB) stays in L1 for the writes.
+  // op(B)(k, j) = B[j, k] (the linear-layer layout): a transpose, in 16×16 blocks where they fit
+  // (a cut block reads its missing rows of B as zero), then column by column for the k tail.
+  int64_t k = 0;
+  if (kFastTranspose && kNR % 16 == 0)
+    for (; k + 16 <= kl; k += 16)
+      for (int64_t j = 0; j < kNR; j += 16)
+        transpose16(p.B + (j0 + j) * p.ldb + k0 + k, p.ldb, static_cast<int>(std::clamp<int64_t>(cols - j, 0, 16)),
+                    dst + k * kNR + j, kNR, 16);
+  if (k == kl) return;
   for (int64_t j = 0; j < cols; ++j) {
     const float* s = p.B + (j0 + j) * p.ldb + k0;
-    for (int64_t k = 0; k < kl; ++k) dst[k * kNR + j] = s[k];
+    for (int64_t kk = k; kk < kl; ++kk) dst[kk * kNR + j] = s[kk];
   }
   for (int64_t j = cols; j < kNR; ++j)
-    for (int64_t k = 0; k < kl; ++k) dst[k * kNR + j] = 0.0f;
+    for (int64_t kk = k; kk < kl; ++kk) dst[kk * kNR + j] = 0.0f;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -200,131 +264,144 @@ void pack_b_panel(const Problem& p, int64_t j0, int64_t cols, int64_t k0, int64_
 //     c[i*ldc + j] = beta == 0 ? alpha*acc : fma(alpha, acc, beta*c[i*ldc + j])
 // sgemm_blocked_ref (at the end of this file) is that loop over the whole GEMM; with hardware FMA
 // the tests require sgemm to match it bit for bit.
+// R ≤ MR rows and V ≤ NV vectors of the tile: the full kernel is R = MR, V = NV; the smaller ones
+// serve the matrix edges. They read the same packed panels (row stride MR of a, NR of b) and do
+// the same per-lane arithmetic, so which one computes an element never changes its bits.
+template <int R, int V>
 void micro_kernel(int64_t kl, const float* __restrict a, const float* __restrict b, float alpha,
                   float beta, float* __restrict c, int64_t ldc) {
-  fvec acc[kMR][kNV];
+  fvec acc[R][V];
 #pragma GCC unroll 16
-  for (int i = 0; i < kMR; ++i)
+  for (int i = 0; i < R; ++i)
 #pragma GCC unroll 4
-    for (int v = 0; v < kNV; ++v) acc[i][v] = fvec(0.0f);
+    for (int v = 0; v < V; ++v) acc[i][v] = fvec(0.0f);
 
 #pragma GCC unroll 2
   for (int64_t k = 0; k < kl; ++k) {
-    fvec bv[kNV];
+    fvec bv[V];
 #pragma GCC unroll 4
-    for (int v = 0; v < kNV; ++v) bv[v] = fvec::load_aligned(b + k * kNR + v * kWidth);
+    for (int v = 0; v < V; ++v) bv[v] = fvec::load_aligned(b + k * kNR + v * kWidth);
 #pragma GCC unroll 16
-    for (int i = 0; i < kMR; ++i) {
+    for (int i = 0; i < R; ++i) {
       const fvec ai(a[k * kMR + i]);
 #pragma GCC unroll 4
-      for (int v = 0; v < kNV; ++v) acc[i][v] = fmadd(ai, bv[v], acc[i][v]);
+      for (int v = 0; v < V; ++v) acc[i][v] = fmadd(ai, bv[v], acc[i][v]);
     }
   }
 
   const fvec va(alpha);
   if (beta == 0.0f) {
 #pragma GCC unroll 16
-    for (int i = 0; i < kMR; ++i)
+    for (int i = 0; i < R; ++i)
 #pragma GCC unroll 4
-      for (int v = 0; v < kNV; ++v) (va * acc[i][v]).store_unaligned(c + i * ldc + v * kWidth);
+      for (int v = 0; v < V; ++v) (va * acc[i][v]).store_unaligned(c + i * ldc + v * kWidth);
   } else {
     const fvec vb(beta);
 #pragma GCC unroll 16
-    for (int i = 0; i < kMR; ++i)
+    for (int i = 0; i < R; ++i)
 #pragma GCC unroll 4
-      for (int v = 0; v < kNV; ++v) {
+      for (int v = 0; v < V; ++v) {
         float* ci = c + i * ldc + v * kWidth;
         fmadd(va, acc[i][v], vb * fvec::load_unaligned(ci)).store_unaligned(ci);
       }
   }
 }
 
-// A tile of C that may be cut by the matrix edge (rows ≤ MR, cols ≤ NR): full tiles go straight
-// to C; cut ones run the same kernel into a scratch tile, so their bits match a full tile's.
+// The kernel for a tile cut by the matrix edge: a third, two thirds or all of MR rows, one or NV
+// vectors. (Attention's 197 = 16·12 + 5 rows and 6·32 + 5 columns waste a third less this way.)
+using KernelFn = void (*)(int64_t, const float*, const float*, float, float, float*, int64_t);
+constexpr int kR1 = kMR / 3, kR2 = 2 * kMR / 3;
+KernelFn pick_kernel(int64_t rows, int64_t cols, int& r, int& v) {
+  const bool one = cols <= kWidth;
+  v = one ? 1 : kNV;
+  r = rows <= kR1 ? kR1 : rows <= kR2 ? kR2 : kMR;
+  if (r == kR1) return one ? micro_kernel<kR1, 1> : micro_kernel<kR1, kNV>;
+  if (r == kR2) return one ? micro_kernel<kR2, 1> : micro_kernel<kR2, kNV>;
+  return one ? micro_kernel<kMR, 1> : micro_kernel<kMR, kNV>;
+}
+
+// One tile of C, rows ≤ MR by cols ≤ NR. Tiles that a kernel covers exactly go straight to C; cut
+// ones run into a scratch tile that is copied back, so their bits match a full tile's.
 void tile(int64_t kl, const float* a, const float* b, float alpha, float beta, float* c, int64_t ldc,
           int64_t rows, int64_t cols) {
   if (rows == kMR && cols == kNR) {
-    micro_kernel(kl, a, b, alpha, beta, c, ldc);
+    micro_kernel<kMR, kNV>(kl, a, b, alpha, beta, c, ldc);
+    return;
+  }
+  int r = 0, v = 0;
+  const KernelFn kernel = pick_kernel(rows, cols, r, v);
+  if (rows == r && cols == v * kWidth) {
+    kernel(kl, a, b, alpha, beta, c, ldc);
     return;
   }
   alignas(64) float t[kMR * kNR];
   if (beta != 0.0f)
     for (int64_t i = 0; i < rows; ++i) std::memcpy(t + i * kNR, c + i * ldc, static_cast<size_t>(cols) * 4);
-  micro_kernel(kl, a, b, alpha, beta, t, kNR);
+  kernel(kl, a, b, alpha, beta, t, kNR);
   for (int64_t i = 0; i < rows; ++i) std::memcpy(c + i * ldc, t + i * kNR, static_cast<size_t>(cols) * 4);
 }
 
 // ---------------------------------------------------------------------------------------------
 // The driver for one GEMM, run by every thread of a team (tid of nth) on shared buffers, or by
 // one thread alone (nth == 1). bbuf holds K·NC floats, a0/a1 MC·KC floats each.
-void barrier(int nth) {
-  // Only inside our own team: with nth == 1 we may be nested in someone else's region.
-  if (nth > 1) {
-#pragma omp barrier
-  }
-}
-
-// Splits an mp × np grid of tiles over nth threads as a tm × tn grid of rectangles, taking the
-// split whose busiest thread has the fewest tiles (ties: more column splits, which share A).
-void split_grid(int64_t mp, int64_t np, int nth, int& tm, int& tn) {
-  int64_t best = -1;
-  for (int d = 1; d <= nth; ++d) {
-    if (nth % d != 0) continue;
-    const int cm = nth / d, cn = d;
-    const int64_t cost = ceil_div(mp, cm) * ceil_div(np, cn);
-    if (best < 0 || cost <= best) best = cost, tm = cm, tn = cn;
-  }
-}
-
-void run_gemm(const Problem& p, const Blocking& bk, float* bbuf, float* a0, float* a1, int tid, int nth) {
-  float* abuf[2] = {a0, a1};
-  int64_t step = 0;
+// One GEMM (or one rectangle of one) on the calling thread. bbuf holds K·NC floats, abuf MC·KC.
+void run_gemm(const Problem& p, const Blocking& bk, float* bbuf, float* abuf) {
   for (int64_t jc = 0; jc < p.N; jc += bk.nc) {
     const int64_t nc = std::min(bk.nc, p.N - jc);
     const int64_t np = ceil_div(nc, kNR);
     const int64_t ncp = np * kNR;
-    // Pack the B chunk: every (K block, micro-panel) pair is one item, dealt out in even runs.
-    {
-      const int64_t items = bk.nkb * np;
-      for (int64_t it = items * tid / nth; it < items * (tid + 1) / nth; ++it) {
-        const int64_t pb = it / np, q = it % np;
-        const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
-        pack_b_panel(p, jc + q * kNR, std::min<int64_t>(kNR, nc - q * kNR), k0, kl,
-                     bbuf + k0 * ncp + q * kl * kNR);
-      }
+    for (int64_t pb = 0; pb < bk.nkb; ++pb) {
+      const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
+      for (int64_t q = 0; q < np; ++q)
+        pack_b_panel(p, jc + q * kNR, std::min<int64_t>(kNR, nc - q * kNR), k0, kl, bbuf + k0 * ncp + q * kl * kNR);
     }
-    barrier(nth);
     for (int64_t ic = 0; ic < p.M; ic += bk.mc) {
       const int64_t mc = std::min(bk.mc, p.M - ic);
       const int64_t mp = ceil_div(mc, kMR);
-      int tm = 1, tn = 1;
-      split_grid(mp, np, nth, tm, tn);
-      const int ti = tid / tn, tj = tid % tn;
-      const int64_t r0 = mp * ti / tm, r1 = mp * (ti + 1) / tm;
-      const int64_t q0 = np * tj / tn, q1 = np * (tj + 1) / tn;
-      for (int64_t pb = 0; pb < bk.nkb; ++pb, ++step) {
+      for (int64_t pb = 0; pb < bk.nkb; ++pb) {
         const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
-        // Alternating A buffers: a thread refills this one only after every thread has passed the
-        // previous step's barrier, i.e. finished the step that last read it.
-        float* ab = abuf[step % 2];
-        pack_a(p, ic, mc, k0, kl, mp * tid / nth, mp * (tid + 1) / nth, ab);
-        barrier(nth);
+        pack_a(p, ic, mc, k0, kl, 0, mp, abuf);
         // The first K block brings in beta·C; later ones add onto what is there.
         const float beta = pb == 0 ? p.beta : 1.0f;
         const float* bb = bbuf + k0 * ncp;
         // Column panel outer: its B micro-panel stays in L1 while the A block streams past it.
-        for (int64_t q = q0; q < q1; ++q) {
+        for (int64_t q = 0; q < np; ++q) {
           const int64_t cols = std::min<int64_t>(kNR, nc - q * kNR);
-          for (int64_t r = r0; r < r1; ++r) {
+          for (int64_t r = 0; r < mp; ++r) {
             const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
-            tile(kl, ab + r * kl * kMR, bb + q * kl * kNR, p.alpha, beta,
+            tile(kl, abuf + r * kl * kMR, bb + q * kl * kNR, p.alpha, beta,
                  p.C + (ic + r * kMR) * p.ldc + jc + q * kNR, p.ldc, rows, cols);
           }
         }
       }
     }
-    // The next chunk overwrites bbuf: wait until nobody reads it.
-    if (jc + bk.nc < p.N) barrier(nth);
+  }
+}
+
+// The rectangle rows [i0, i0+m) × columns [j0, j0+n) of a GEMM, as a GEMM of its own.
+Problem sub_problem(const Problem& p, int64_t i0, int64_t m, int64_t j0, int64_t n) {
+  Problem s = p;
+  s.M = m, s.N = n;
+  s.A = p.trans_a ? p.A + i0 : p.A + i0 * p.lda;
+  s.B = p.trans_b ? p.B + j0 * p.ldb : p.B + j0;
+  s.C = p.C + i0 * p.ldc + j0;
+  return s;
+}
+
+// How to cut one GEMM into `parts` rectangles (a tm × tn grid on tile boundaries): the grid whose
+// busiest part costs least, counting its multiply-adds and its packing (each part packs the A rows
+// and B columns it reads, so splitting N repacks A and splitting M repacks B).
+void split_grid(int64_t M, int64_t N, int64_t K, int parts, int& tm, int& tn) {
+  // A packed element costs about as much as 6 multiply-adds (a transposing copy versus 1/32 cycle).
+  constexpr double kPackCost = 6.0;
+  const int64_t mp = ceil_div(M, kMR), np = ceil_div(N, kNR);
+  double best = -1.0;
+  for (int cn = 1; cn <= parts; ++cn) {
+    if (parts % cn != 0) continue;
+    const int cm = parts / cn;
+    const double rows = static_cast<double>(ceil_div(mp, cm) * kMR), cols = static_cast<double>(ceil_div(np, cn) * kNR);
+    const double cost = rows * cols * K + kPackCost * (rows + cols) * K;
+    if (best < 0 || cost < best) best = cost, tm = cm, tn = cn;
   }
 }
 
@@ -375,38 +452,35 @@ void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t
     for (int64_t b = 0; b < batch; ++b) scale_c(problem(b));
     return;
   }
-  const Blocking bk = make_blocking(M, N, K);
-  const int64_t b_floats = K * bk.nc, a_floats = bk.mc * bk.kc;
   const int nth = team_size(2.0 * static_cast<double>(M) * N * K * batch);
-
-  // Whole batch items go to single threads while there are enough to go round (no barriers, no
-  // shared packing); the remainder is split across the team one GEMM at a time.
-  const int64_t own_items = nth > 1 ? batch / nth * nth : 0;
-  float* sb = tls_shared.b.get(b_floats);
-  float* sa0 = tls_shared.a0.get(a_floats);
-  float* sa1 = tls_shared.a1.get(a_floats);
-  if (nth == 1) {
-    for (int64_t b = 0; b < batch; ++b) run_gemm(problem(b), bk, sb, sa0, sa1, 0, 1);
+  // Jobs: whole batch items while there are enough to go round, else each item cut into a grid of
+  // rectangles. A job packs what it reads itself, so jobs share nothing and need no barrier.
+  // A batch that does not divide among the threads is cut in halves, so that its jobs do.
+  int tm = 1, tn = 1;
+  if (batch < nth)
+    split_grid(M, N, K, static_cast<int>(ceil_div(nth, batch)), tm, tn);
+  else if (batch % nth != 0 && batch < 8 * nth)
+    split_grid(M, N, K, 2, tm, tn);
+  const int64_t mp = ceil_div(M, kMR), np = ceil_div(N, kNR);
+  tm = static_cast<int>(std::min<int64_t>(tm, mp)), tn = static_cast<int>(std::min<int64_t>(tn, np));
+  const int64_t per_item = int64_t{tm} * tn, jobs = batch * per_item;
+  auto run_job = [&](int64_t job) {
+    const int64_t b = job / per_item, ti = job % per_item / tn, tj = job % tn;
+    // Rectangles on tile boundaries, so that each keeps whole MR×NR tiles.
+    const int64_t i0 = mp * ti / tm * kMR, i1 = std::min(M, mp * (ti + 1) / tm * kMR);
+    const int64_t j0 = np * tj / tn * kNR, j1 = std::min(N, np * (tj + 1) / tn * kNR);
+    const Problem s = sub_problem(problem(b), i0, i1 - i0, j0, j1 - j0);
+    const Blocking bk = make_blocking(s.M, s.N, s.K);
+    run_gemm(s, bk, tls_scratch.b.get(s.K * bk.nc), tls_scratch.a.get(bk.mc * bk.kc));
+  };
+  if (nth == 1 || jobs == 1) {
+    for (int64_t job = 0; job < jobs; ++job) run_job(job);
     return;
   }
-  // Each thread writes only its own tiles or batch items of C, so no atomics are needed; each tile's
-  // arithmetic is fixed by the blocking, so the split decides who computes it, never its bits.
-#pragma omp parallel num_threads(nth)
-  {
-    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
-    if (own_items > 0) {
-      float* ob = tls_own.b.get(b_floats);
-      float* oa0 = tls_own.a0.get(a_floats);
-      float* oa1 = tls_own.a1.get(a_floats);
-      for (int64_t b = own_items * tid / team; b < own_items * (tid + 1) / team; ++b)
-        run_gemm(problem(b), bk, ob, oa0, oa1, 0, 1);
-    }
-    for (int64_t b = own_items; b < batch; ++b) {
-      // Keep the shared buffers free of the previous item's readers.
-      if (b > own_items) barrier(team);
-      run_gemm(problem(b), bk, sb, sa0, sa1, tid, team);
-    }
-  }
+  // Each job writes its own rectangle of C, so no atomics; the K blocking depends on K alone, so
+  // who runs a job never changes its bits. Dynamic: a thread the OS preempts hands its jobs over.
+#pragma omp parallel for num_threads(nth) schedule(dynamic, 1)
+  for (int64_t job = 0; job < jobs; ++job) run_job(job);
 }
 
 void sgemm_blocked_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,

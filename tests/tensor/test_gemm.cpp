@@ -207,21 +207,22 @@ TEST_F(GemmTest, SameBitsForOneAndTwoThreads) {
   for (const Case& t : {Case{false, true, 394, 1024, 512}, Case{false, false, 394, 1536, 512},
                         Case{false, true, 2053, 777, 300, 0, 0, 0, 1.0f, 0.0f},
                         Case{true, true, 33, 1029, 1025, 0, 0, 0, 0.5f, 1.0f},
-                        Case{true, false, 197, 197, 128, 1, 2, 3, 1.0f, -0.5f}}) {
+                        Case{true, false, 197, 197, 128, 1, 2, 3, 1.0f, -0.5f},
+                        Case{true, false, 1500, 40, 64, 0, 0, 0, 1.0f, 0.0f}}) {
     const Operands in = make_operands(t, 11);
     set_num_threads(1);
     const std::vector<float> one = run_sgemm(t, in);
     set_num_threads(2);
     const std::vector<float> two = run_sgemm(t, in);
     EXPECT_TRUE(same_bits(one, two)) << t.name();
-    // And they are right, checked on a sample of rows (the full double reference is slow here).
+    // And they are right, checked on the first rows (the full double reference is slow here).
     Case head = t;
     head.M = std::min<int64_t>(t.M, 40);
+    if (t.ta) head.pad_a = t.lda() - head.M;  // same storage, fewer of its columns
     Operands part = in;
-    if (!t.ta) part.a.resize(static_cast<size_t>(head.M * t.lda()));
     part.c.resize(static_cast<size_t>(head.M * t.ldc()));
-    std::vector<float> got(two.begin(), two.begin() + head.M * t.ldc());
-    if (!t.ta) expect_close_to_ref(head, part, got);
+    const std::vector<float> got(two.begin(), two.begin() + head.M * t.ldc());
+    expect_close_to_ref(head, part, got);
   }
 }
 
