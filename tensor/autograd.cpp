@@ -83,14 +83,14 @@ void Node::apply(const Tensor& d_out, Grads& d_in) {
   fn_(d_out, d_in);
 }
 
-bool needs_record(std::initializer_list<const Tensor*> inputs) {
+bool needs_record(std::span<const Tensor* const> inputs) {
   if (!g_grad_enabled) return false;
   for (const Tensor* t : inputs)
     if (t && t->defined() && t->requires_grad()) return true;
   return false;
 }
 
-void record(Tensor& out, std::initializer_list<const Tensor*> inputs, const char* name, BackwardFn fn) {
+void record(Tensor& out, std::span<const Tensor* const> inputs, const char* name, BackwardFn fn) {
   if (!needs_record(inputs)) return;
   std::vector<std::shared_ptr<Node>> next;
   next.reserve(inputs.size());

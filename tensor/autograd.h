@@ -11,6 +11,7 @@
 #include <functional>
 #include <initializer_list>
 #include <memory>
+#include <span>
 #include <vector>
 
 #include "tensor/tensor.h"
@@ -69,14 +70,20 @@ class Node {
 };
 
 // True when grad mode is on and some input requires grad: the op must record.
-bool needs_record(std::initializer_list<const Tensor*> inputs);
+bool needs_record(std::span<const Tensor* const> inputs);
+inline bool needs_record(std::initializer_list<const Tensor*> inputs) {
+  return needs_record(std::span<const Tensor* const>(inputs.begin(), inputs.size()));
+}
 inline bool needs_record(const Tensor& a) { return needs_record({&a}); }
 inline bool needs_record(const Tensor& a, const Tensor& b) { return needs_record({&a, &b}); }
 
 // Records `out` as produced by an op over `inputs` (undefined inputs are allowed and get no edge).
 // The backward function must capture saved tensors by value, detached (Tensor::detach), so a node
 // never owns its own output's graph. Does nothing when needs_record is false.
-void record(Tensor& out, std::initializer_list<const Tensor*> inputs, const char* name, BackwardFn fn);
+void record(Tensor& out, std::span<const Tensor* const> inputs, const char* name, BackwardFn fn);
+inline void record(Tensor& out, std::initializer_list<const Tensor*> inputs, const char* name, BackwardFn fn) {
+  record(out, std::span<const Tensor* const>(inputs.begin(), inputs.size()), name, std::move(fn));
+}
 
 // The node that adds into a leaf's gradient (created once per leaf, shared by all its uses).
 std::shared_ptr<Node> grad_accumulator(const Tensor& leaf);

@@ -275,10 +275,6 @@ Tensor transpose(const Tensor& x, int dim0, int dim1) {
 
 namespace {
 
-// The tape records a fixed initializer_list of inputs, so one concat node takes at most this many;
-// longer lists are concatenated in groups first (one extra copy, for a case the models never hit).
-constexpr size_t kConcatInputsPerNode = 16;
-
 Tensor concat_node(const std::vector<Tensor>& xs, int dim) {
   const Shape& first = xs[0].shape();
   Shape out_shape = first;
@@ -304,15 +300,12 @@ Tensor concat_node(const std::vector<Tensor>& xs, int dim) {
         }
     });
   }
-  const Tensor* p[kConcatInputsPerNode] = {};
-  for (size_t i = 0; i < xs.size(); ++i) p[i] = &xs[i];
-  static_assert(kConcatInputsPerNode == 16);
-  record(out,
-         {p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14], p[15]},
-         "concat", [dim, starts, lengths](const Tensor& d, Grads& g) {
-           for (size_t i = 0; i < starts.size(); ++i)
-             if (g.needs(static_cast<int>(i))) g.set(static_cast<int>(i), d.narrow(dim, starts[i], lengths[i]));
-         });
+  std::vector<const Tensor*> inputs;
+  for (const Tensor& x : xs) inputs.push_back(&x);
+  record(out, inputs, "concat", [dim, starts, lengths](const Tensor& d, Grads& g) {
+    for (size_t i = 0; i < starts.size(); ++i)
+      if (g.needs(static_cast<int>(i))) g.set(static_cast<int>(i), d.narrow(dim, starts[i], lengths[i]));
+  });
   return out;
 }
 
@@ -330,13 +323,7 @@ Tensor concat(const std::vector<Tensor>& xs, int dim) {
     PM_CHECK(ok, "concat: expected tensor ", i, " to match tensor 0 (shape ", first, ") in every dim but ", dim,
              ", got shape ", s);
   }
-  if (xs.size() <= kConcatInputsPerNode) return concat_node(xs, dim);
-  std::vector<Tensor> groups;
-  for (size_t i = 0; i < xs.size(); i += kConcatInputsPerNode) {
-    std::vector<Tensor> group(xs.begin() + i, xs.begin() + std::min(xs.size(), i + kConcatInputsPerNode));
-    groups.push_back(concat_node(group, dim));
-  }
-  return concat(groups, dim);
+  return concat_node(xs, dim);
 }
 
 std::vector<Tensor> split(const Tensor& x, const std::vector<int64_t>& sizes, int dim) {
