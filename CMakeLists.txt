@@ -10,6 +10,10 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
+# Debug builds use -Og, not -O0: without __OPTIMIZE__ GCC defines some AVX-512 intrinsics as macros
+# whose casts xsimd 8.1's integer paths do not compile.
+set(CMAKE_CXX_FLAGS_DEBUG "-g -Og" CACHE STRING "Debug flags" FORCE)
+
 option(PRIORMDM_NATIVE   "Compile for this CPU (-march=native)" ON)
 option(PRIORMDM_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(PRIORMDM_WERROR   "Treat warnings as errors" OFF)
