@@ -1,0 +1,49 @@
+// The HumanML3D motion representation (spec §3.1, §3.3, §3.4): joint positions ⇄ 263-d features,
+// forward kinematics from the 6D rotations, and normalisation. Plain float arrays in pm::Tensor
+// (no autograd needed here). Shapes: joints (T, 22, 3) in metres, y up; features (T-1, 263).
+#pragma once
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "data/skeleton.h"
+#include "tensor/tensor.h"
+
+namespace pm::data {
+
+struct FeatureOptions {
+  float feet_threshold = 0.002f;  // squared per-frame displacement (m²) below which a foot is in contact
+  // process_file's pre-processing: retarget to the reference skeleton (scale by leg length), put
+  // on the floor, move the first root xz to the origin, rotate the first frame to face +Z.
+  bool retarget = false;  // procedural motions already have the reference proportions
+  bool canonicalize = true;
+};
+
+// HumanML3D's process_file, quirks included: joints (T, 22, 3) -> features (T-1, 263). When
+// canonical_joints is given it receives the pre-processed joints (T, 22, 3) that the features
+// describe (what `new_joints/` holds). Throws with a clear message when the facing direction is
+// undefined (the across vector is zero: shoulder width equal to hip width) or shapes are wrong.
+Tensor joints_to_features(const Tensor& joints, const FeatureOptions& opt = {}, Tensor* canonical_joints = nullptr);
+
+// recover_from_ric: un-normalised features (..., T, 263) -> joints (..., T, 22, 3).
+Tensor recover_from_ric(const Tensor& features);
+
+// Forward kinematics from the features' root trajectory and 6D local rotations, with bone
+// lengths from `offsets` (22, 3) (the skeleton's rest offsets, scaled): (T, 263) -> (T, 22, 3).
+Tensor recover_from_rot(const Tensor& features, const Tensor& offsets);
+
+// The reference skeleton's rest offsets (22, 3), metres: SMPL-like proportions with shoulders
+// wider than hips (spec §0). The procedural corpus is built on it.
+Tensor reference_offsets();
+
+// Mean and Std over clips (each (T_i, 263)), Std group-averaged as HumanML3D does (7 groups:
+// [0], [1:3], [3], ric, rot, vel, contacts). Returns (Mean (263), Std (263)).
+std::pair<Tensor, Tensor> mean_std(const std::vector<Tensor>& clips);
+Tensor normalize(const Tensor& features, const Tensor& mean, const Tensor& std);    // (x - mean) / std
+Tensor denormalize(const Tensor& features, const Tensor& mean, const Tensor& std);  // x * std + mean
+
+// Mirrors joints left/right (swap the chains, negate x), as HumanML3D makes the M copies.
+Tensor mirror_joints(const Tensor& joints);
+
+}  // namespace pm::data
