@@ -28,6 +28,10 @@ std::vector<float> gemm_randn(int64_t n, uint64_t seed) {
   return v;
 }
 
+std::string gemm_label(const char* what, int64_t M, int64_t K, int64_t N) {
+  return std::string(what) + " M=" + std::to_string(M) + " K=" + std::to_string(K) + " N=" + std::to_string(N);
+}
+
 // Checks `samples` entries of C (all of them when samples ≥ M·N) against a double dot product,
 // relative to Σ|a||b| (the scale float rounding acts on; see tests/tensor/test_gemm.cpp).
 void gemm_check(bool trans_b, int64_t M, int64_t N, int64_t K, const float* A, const float* B, const float* C,
@@ -58,7 +62,8 @@ void run_sgemm_bench(benchmark::State& state, bool trans_b) {
   try {
     pm::kernels::sgemm(false, trans_b, M, N, K, 1.0f, a.data(), K, b.data(), ldb, 0.0f, c.data(), N);
     // The full check for the layer shapes; a sample of 2000 entries for the 12608-row one.
-    gemm_check(trans_b, M, N, K, a.data(), b.data(), c.data(), M * N <= 2'000'000 ? M * N : 2000, "sgemm " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
+    gemm_check(trans_b, M, N, K, a.data(), b.data(), c.data(), M * N <= 2'000'000 ? M * N : 2000,
+               gemm_label("sgemm", M, K, N));
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
     return;
@@ -98,7 +103,7 @@ void BM_sgemm_batched(benchmark::State& state) {
     run();
     for (int64_t i = 0; i < batch; ++i)
       gemm_check(true, M, N, K, q.data() + i * M * K, k.data() + i * N * K, s.data() + i * M * N, M * N,
-                 "sgemm " + std::to_string(M) + "x" + std::to_string(N) + "x" + std::to_string(K));
+                 gemm_label("sgemm_batched", M, K, N));
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
     return;

@@ -5,7 +5,9 @@
 # Not a regression gate: it prints numbers, it fails only if something does not build or run.
 #
 # Usage: bench/compare_kernels.sh [benchmark filter regex]   (env: THREADS=2, PEAK_GFLOPS=325,
-#        BUILD_DIR=build, MIN_TIME=0.5)
+#        BUILD_DIR=build, MIN_TIME=0.5, REPS=3)
+# The 2 cores are shared, so both sides report their best: ours the best of REPS repetitions (each
+# a mean over many calls), PyTorch's the best single call (bench/torch_kernels.py).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -14,6 +16,7 @@ threads="${THREADS:-2}"
 peak="${PEAK_GFLOPS:-325}"  # measured fp32 FMA peak of this machine's 2 cores
 filter="${1:-.}"
 min_time="${MIN_TIME:-0.5}"
+reps="${REPS:-3}"
 
 if [[ ! -f "$build/CMakeCache.txt" ]]; then cmake -S "$root" -B "$build" >/dev/null; fi
 cmake --build "$build" -j2 --target bench_kernels >/dev/null
@@ -21,7 +24,7 @@ cmake --build "$build" -j2 --target bench_kernels >/dev/null
 tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 OMP_NUM_THREADS="$threads" "$build/bench/bench_kernels" --benchmark_filter="$filter" \
-  --benchmark_min_time="$min_time" --benchmark_format=json >"$tmp/ours.json"
+  --benchmark_min_time="$min_time" --benchmark_repetitions="$reps" --benchmark_format=json >"$tmp/ours.json"
 /usr/bin/python3 "$root/bench/torch_kernels.py" --threads "$threads" --filter "$filter" >"$tmp/torch.jsonl"
 
 /usr/bin/python3 - "$tmp/ours.json" "$tmp/torch.jsonl" "$peak" "$threads" <<'EOF'
@@ -30,11 +33,12 @@ import json, sys
 ours_path, torch_path, peak, threads = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
 ours = {}
 for b in json.load(open(ours_path))["benchmarks"]:
+    name = b["run_name"].removesuffix("/real_time")
     if b.get("error_occurred"):
-        ours[b["run_name"]] = None
-        print(f"ERROR {b['run_name']}: {b.get('error_message')}", file=sys.stderr)
-    else:
-        ours[b["run_name"].removesuffix("/real_time")] = b.get("GFLOP/s")
+        ours[name] = None
+        print(f"ERROR {name}: {b.get('error_message')}", file=sys.stderr)
+    elif b.get("run_type", "iteration") == "iteration":
+        ours[name] = max(ours.get(name) or 0.0, b["GFLOP/s"])
 theirs = {}
 for line in open(torch_path):
     r = json.loads(line)

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "support/expect.h"
 #include "nn/checkpoint.h"
 #include "tensor/hdf5.h"
 #include "tensor/random.h"
@@ -17,6 +18,10 @@
 
 namespace pm {
 namespace {
+
+using testing::contains;
+
+using testing::error_of;
 
 namespace fs = std::filesystem;
 using nn::Checkpoint;
@@ -44,18 +49,6 @@ class CheckpointIO : public ::testing::Test {
   fs::path dir_;
 };
 
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected a pm::Error";
-  return "";
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
 bool same_bits(const Tensor& a, const Tensor& b) {
   return a.shape() == b.shape() && std::memcmp(a.data(), b.data(), sizeof(float) * a.numel()) == 0;

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/ops/attention.h"
 #include "tensor/parallel.h"
@@ -16,6 +17,8 @@
 
 namespace pm {
 namespace {
+
+using testing::expect_error;
 
 using testing::gradcheck;
 using testing::GradcheckOptions;
@@ -252,33 +255,25 @@ TEST(Attention, SameBitsForOneAndTwoThreads) {
   EXPECT_EQ(dv[0], dv[1]);
 }
 
-void expect_error_with(const std::function<void()>& f, const std::vector<std::string>& parts) {
-  try {
-    f();
-    FAIL() << "expected pm::Error";
-  } catch (const Error& e) {
-    for (const auto& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
 
 TEST(Attention, ShapeErrorsSayExpectedAndGot) {
   Tensor q = Tensor::zeros(Shape{2, 4, 5, 8}), k = Tensor::zeros(Shape{2, 4, 7, 8}), v = Tensor::zeros(Shape{2, 4, 7, 3});
-  expect_error_with([&] { scaled_dot_product_attention(q.reshape(Shape{8, 5, 8}), k, v); }, {"q", "[B, H, Tq, E]", "[8, 5, 8]"});
-  expect_error_with([&] { scaled_dot_product_attention(q, Tensor::zeros(Shape{2, 4, 7, 6}), v); },
+  expect_error([&] { scaled_dot_product_attention(q.reshape(Shape{8, 5, 8}), k, v); }, {"q", "[B, H, Tq, E]", "[8, 5, 8]"});
+  expect_error([&] { scaled_dot_product_attention(q, Tensor::zeros(Shape{2, 4, 7, 6}), v); },
                     {"k", "[2, 4, Tk, 8]", "[2, 4, 7, 6]"});
-  expect_error_with([&] { scaled_dot_product_attention(q, k, Tensor::zeros(Shape{2, 4, 6, 3})); },
+  expect_error([&] { scaled_dot_product_attention(q, k, Tensor::zeros(Shape{2, 4, 6, 3})); },
                     {"v", "[2, 4, 7, Ev]", "[2, 4, 6, 3]"});
   AttentionOptions o;
   o.attn_mask = Tensor::zeros(Shape{5, 6});
-  expect_error_with([&] { scaled_dot_product_attention(q, k, v, o); }, {"attn_mask", "[5, 7]", "[2, 4, 5, 7]", "[5, 6]"});
+  expect_error([&] { scaled_dot_product_attention(q, k, v, o); }, {"attn_mask", "[5, 7]", "[2, 4, 5, 7]", "[5, 6]"});
   AttentionOptions o2;
   o2.key_padding_mask = Tensor::zeros(Shape{2, 5});
-  expect_error_with([&] { scaled_dot_product_attention(q, k, v, o2); }, {"key_padding_mask", "[2, 7]", "[2, 5]"});
+  expect_error([&] { scaled_dot_product_attention(q, k, v, o2); }, {"key_padding_mask", "[2, 7]", "[2, 5]"});
   AttentionOptions o3;
   o3.dropout_p = 0.1f;
-  expect_error_with([&] { scaled_dot_product_attention(q, k, v, o3); }, {"Generator"});
+  expect_error([&] { scaled_dot_product_attention(q, k, v, o3); }, {"Generator"});
   o3.dropout_p = 1.5f;
-  expect_error_with([&] { scaled_dot_product_attention(q, k, v, o3); }, {"dropout_p", "1.5"});
+  expect_error([&] { scaled_dot_product_attention(q, k, v, o3); }, {"dropout_p", "1.5"});
 }
 
 }  // namespace

@@ -15,12 +15,19 @@
 #include <string>
 #include <vector>
 
+#include "support/expect.h"
 #include "tensor/hdf5.h"
 #include "tensor/random.h"
 #include "tensor/tensor.h"
 
 namespace pm {
 namespace {
+
+using testing::contains;
+
+using testing::error_of;
+
+using testing::expect_error;
 
 namespace fs = std::filesystem;
 using h5::File;
@@ -42,19 +49,6 @@ class H5 : public ::testing::Test {
   fs::path dir_;
 };
 
-// Runs f, which must throw pm::Error, and returns the message.
-template <class F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected a pm::Error";
-  return "";
-}
-
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
 bool same_bits(const Tensor& a, const Tensor& b) {
   return a.shape() == b.shape() && std::memcmp(a.data(), b.data(), sizeof(float) * a.numel()) == 0;

@@ -7,6 +7,7 @@
 #include <numeric>
 #include <string>
 
+#include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/autograd.h"
 #include "tensor/ops/layout.h"
@@ -15,19 +16,11 @@
 namespace pm {
 namespace {
 
+using testing::expect_error;
+
 using testing::gradcheck;
 using testing::rand_input;
 
-// Asserts that `f` throws pm::Error whose message contains every one of `parts`.
-template <class F>
-void expect_error(F&& f, std::initializer_list<std::string> parts) {
-  try {
-    f();
-    ADD_FAILURE() << "expected a pm::Error";
-  } catch (const Error& e) {
-    for (const std::string& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
 
 std::vector<int64_t> strides_of(const Shape& s) {
   std::vector<int64_t> st(s.ndim());

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/kernels/loss.h"
 #include "tensor/ops/loss.h"
@@ -15,6 +16,8 @@
 
 namespace pm {
 namespace {
+
+using testing::expect_error;
 
 using testing::gradcheck;
 using testing::rand_input;
@@ -137,20 +140,12 @@ TEST(MseLoss, SameBitsForOneAndTwoThreads) {
   EXPECT_EQ(g[0], g[1]);
 }
 
-void expect_error_with(const std::function<void()>& f, const std::vector<std::string>& parts) {
-  try {
-    f();
-    FAIL() << "expected pm::Error";
-  } catch (const Error& e) {
-    for (const auto& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
 
 TEST(MseLoss, ShapeErrorsSayExpectedAndGot) {
   Tensor p = Tensor::zeros(Shape{2, 3});
-  expect_error_with([&] { mse_loss(p, Tensor::zeros(Shape{3, 2})); }, {"target", "[2, 3]", "[3, 2]"});
-  expect_error_with([&] { masked_mse_loss(p, p, Tensor::zeros(Shape{2, 2})); }, {"mask", "[2, 3]", "[2, 2]"});
-  expect_error_with([&] { masked_mse_loss(p, p, Tensor::zeros(Shape{1, 2, 3})); }, {"mask", "[2, 3]", "[1, 2, 3]"});
+  expect_error([&] { mse_loss(p, Tensor::zeros(Shape{3, 2})); }, {"target", "[2, 3]", "[3, 2]"});
+  expect_error([&] { masked_mse_loss(p, p, Tensor::zeros(Shape{2, 2})); }, {"mask", "[2, 3]", "[2, 2]"});
+  expect_error([&] { masked_mse_loss(p, p, Tensor::zeros(Shape{1, 2, 3})); }, {"mask", "[2, 3]", "[1, 2, 3]"});
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 
 #include <cmath>
 
+#include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/autograd.h"
 #include "tensor/ops/matmul.h"
@@ -17,6 +18,8 @@
 
 namespace pm {
 namespace {
+
+using testing::expect_error;
 
 using testing::gradcheck;
 using testing::GradcheckOptions;
@@ -28,15 +31,6 @@ GradcheckOptions bilinear_opts() {
   return o;
 }
 
-template <class F>
-void expect_error(F&& f, std::initializer_list<std::string> parts) {
-  try {
-    f();
-    ADD_FAILURE() << "expected a pm::Error";
-  } catch (const Error& e) {
-    for (const std::string& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
 
 // Checks got against a double-precision reference, with a bound from the float32 error of a K-term
 // dot product: |got - ref| <= 4 K u · sum|a_k b_k| (+ a floor), u = 2^-24.

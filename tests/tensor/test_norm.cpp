@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/autograd.h"
 #include "tensor/kernels/norm.h"
@@ -17,6 +18,8 @@
 
 namespace pm {
 namespace {
+
+using testing::expect_error;
 
 using testing::gradcheck;
 using testing::GradcheckOptions;
@@ -208,20 +211,12 @@ TEST(LayerNorm, NoGradRecordsNothing) {
   EXPECT_FALSE(layer_norm(x, Tensor(), Tensor()).requires_grad());
 }
 
-void expect_error_with(const std::function<void()>& f, const std::vector<std::string>& parts) {
-  try {
-    f();
-    FAIL() << "expected pm::Error";
-  } catch (const Error& e) {
-    for (const auto& p : parts) EXPECT_NE(std::string(e.what()).find(p), std::string::npos) << e.what();
-  }
-}
 
 TEST(LayerNorm, ShapeErrorsSayExpectedAndGot) {
   Tensor x = Tensor::zeros(Shape{2, 5});
-  expect_error_with([&] { layer_norm(x, Tensor::ones(Shape{4}), Tensor()); }, {"weight", "[5]", "[4]"});
-  expect_error_with([&] { layer_norm(x, Tensor(), Tensor::ones(Shape{5, 1})); }, {"bias", "[5]", "[5, 1]"});
-  expect_error_with([&] { layer_norm(Tensor::scalar(1.0f), Tensor(), Tensor()); }, {"scalar"});
+  expect_error([&] { layer_norm(x, Tensor::ones(Shape{4}), Tensor()); }, {"weight", "[5]", "[4]"});
+  expect_error([&] { layer_norm(x, Tensor(), Tensor::ones(Shape{5, 1})); }, {"bias", "[5]", "[5, 1]"});
+  expect_error([&] { layer_norm(Tensor::scalar(1.0f), Tensor(), Tensor()); }, {"scalar"});
 }
 
 }  // namespace
