@@ -6,8 +6,8 @@
 #
 # Usage: bench/compare_kernels.sh [benchmark filter regex]   (env: THREADS=2, PEAK_GFLOPS=325,
 #        BUILD_DIR=build, MIN_TIME=0.5, REPS=3)
-# The 2 cores are shared, so both sides report their best: ours the best of REPS repetitions (each
-# a mean over many calls), PyTorch's the best single call (bench/torch_kernels.py).
+# The 2 cores are shared, so both sides report the best of REPS windows of MIN_TIME seconds, each
+# the mean over the calls in it (Google Benchmark repetitions; the same in bench/torch_kernels.py).
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -25,7 +25,8 @@ tmp="$(mktemp -d)"
 trap 'rm -rf "$tmp"' EXIT
 OMP_NUM_THREADS="$threads" "$build/bench/bench_kernels" --benchmark_filter="$filter" \
   --benchmark_min_time="$min_time" --benchmark_repetitions="$reps" --benchmark_format=json >"$tmp/ours.json"
-/usr/bin/python3 "$root/bench/torch_kernels.py" --threads "$threads" --filter "$filter" >"$tmp/torch.jsonl"
+/usr/bin/python3 "$root/bench/torch_kernels.py" --threads "$threads" --filter "$filter" --reps "$reps" \
+  --min-time "$min_time" >"$tmp/torch.jsonl"
 
 /usr/bin/python3 - "$tmp/ours.json" "$tmp/torch.jsonl" "$peak" "$threads" <<'EOF'
 import json, sys

@@ -2,6 +2,7 @@
 """PyTorch's side of bench/compare_kernels.sh: the kernels of bench/bench_kernels.cpp on the same
 shapes, under the same benchmark names, one JSON object per line:
     {"name": "BM_sgemm/M:394/K:512/N:1024", "impl": "onednn", "GFLOP/s": 212.3, "time_us": 1946.1, ...}
+GFLOP/s is timed the way Google Benchmark times bench_kernels: a mean over a window of calls.
 Each shape is timed two ways:
   impl "torch":  the plain call (F.linear, torch.mm, torch.bmm). Debian's python3-torch sends fp32 GEMM
                  to the system BLAS, which on a stock install is the netlib reference: slow.
@@ -9,7 +10,7 @@ Each shape is timed two ways:
                  weight reordered once up front as inference with to_mkldnn does. The peer worth beating.
 Not a test: it checks nothing about priormdm, it only times PyTorch.
 
-Usage: bench/torch_kernels.py [--threads 2] [--repeats 30] [--filter REGEX]
+Usage: bench/torch_kernels.py [--threads 2] [--reps 3] [--min-time 0.5] [--filter REGEX]
 """
 import argparse
 import json
@@ -19,19 +20,27 @@ import time
 import torch
 
 
-def best_time(fn, repeats, min_seconds=0.3, max_seconds=3.0):
-    """Best-of timing after a warm-up: `repeats` runs and at least min_seconds, but stops after
-    max_seconds (the netlib-BLAS path takes seconds per call on the big shape)."""
+def best_mean_time(fn, reps, min_seconds, max_seconds=4.0):
+    """Seconds per call, measured as bench_kernels measures: the mean over a window of at least
+    min_seconds of back-to-back calls, best of `reps` windows (the cores are shared, so the best
+    window is the least disturbed one). Stops early after max_seconds: the netlib-BLAS path takes
+    seconds per call on the big shape. Also returns the fastest single call."""
     fn()
-    best, runs, start = float("inf"), 0, time.perf_counter()
-    while True:
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-        runs += 1
-        elapsed = time.perf_counter() - start
-        if (runs >= repeats and elapsed >= min_seconds) or elapsed >= max_seconds:
-            return best
+    best_mean, best_call, start = float("inf"), float("inf"), time.perf_counter()
+    for _ in range(reps):
+        calls, t0 = 0, time.perf_counter()
+        while True:
+            t = time.perf_counter()
+            fn()
+            now = time.perf_counter()
+            best_call = min(best_call, now - t)
+            calls += 1
+            if now - t0 >= min_seconds or now - start >= max_seconds:
+                break
+        best_mean = min(best_mean, (now - t0) / calls)
+        if now - start >= max_seconds:
+            break
+    return best_mean, best_call
 
 
 def mkldnn_linear(x, w):
@@ -64,7 +73,8 @@ def gemm_cases():
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--reps", type=int, default=3, help="timing windows (best one reported)")
+    ap.add_argument("--min-time", type=float, default=0.5, help="seconds per timing window")
     ap.add_argument("--filter", default=".")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -72,8 +82,9 @@ def main():
         for name, impl, flops, fn in gemm_cases():
             if not re.search(args.filter, name):
                 continue
-            t = best_time(fn, args.repeats)
-            print(json.dumps({"name": name, "impl": impl, "GFLOP/s": round(flops / t / 1e9, 2), "time_us": round(t * 1e6, 1),
+            t, t_call = best_mean_time(fn, args.reps, args.min_time)
+            print(json.dumps({"name": name, "impl": impl, "GFLOP/s": round(flops / t / 1e9, 2),
+                              "time_us": round(t * 1e6, 1), "best_call_GFLOP/s": round(flops / t_call / 1e9, 2),
                               "threads": args.threads, "torch": torch.__version__}), flush=True)
 
 
