@@ -10,7 +10,7 @@ Each shape is timed two ways:
                  weight reordered once up front as inference with to_mkldnn does. The peer worth beating.
 Not a test: it checks nothing about priormdm, it only times PyTorch.
 
-Usage: bench/torch_kernels.py [--threads 2] [--reps 3] [--min-time 0.5] [--filter REGEX]
+Usage: bench/torch_kernels.py [--threads 2] [--reps 3] [--min-time 0.5] [--filter REGEX] [--impl all]
 """
 import argparse
 import json
@@ -76,11 +76,12 @@ def main():
     ap.add_argument("--reps", type=int, default=3, help="timing windows (best one reported)")
     ap.add_argument("--min-time", type=float, default=0.5, help="seconds per timing window")
     ap.add_argument("--filter", default=".")
+    ap.add_argument("--impl", choices=["torch", "onednn", "all"], default="all")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     with torch.no_grad():
         for name, impl, flops, fn in gemm_cases():
-            if not re.search(args.filter, name):
+            if not re.search(args.filter, name) or args.impl not in ("all", impl):
                 continue
             t, t_call = best_mean_time(fn, args.reps, args.min_time)
             print(json.dumps({"name": name, "impl": impl, "GFLOP/s": round(flops / t / 1e9, 2),

@@ -24,6 +24,21 @@ inline float reduce_max(const fvec& v) {
   return m;
 }
 
+// a·b + c with one rounding wherever the target has FMA. xsimd 8.1 has no AVX-512 fma: its generic
+// `x*y + z` becomes one instruction only if the compiler contracts it, which it does at -O3 but not
+// under the sanitizers, so kernel bits (and their scalar shadows' match) would depend on flags.
+template <class V>
+inline V fma(const V& a, const V& b, const V& c) {
+#if defined(__AVX512F__)
+  if constexpr (V::size == 16) return _mm512_fmadd_ps(a, b, c);
+#endif
+#if defined(__FMA__)
+  if constexpr (V::size == 8) return _mm256_fmadd_ps(a, b, c);
+  if constexpr (V::size == 4) return _mm_fmadd_ps(a, b, c);
+#endif
+  return xsimd::fma(a, b, c);
+}
+
 // A partial vector for the tail of a row: n < kWidth values, the rest filled with `fill`.
 inline fvec load_partial(const float* p, int64_t n, float fill = 0.0f) {
   alignas(64) float tmp[kWidth];

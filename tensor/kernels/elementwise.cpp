@@ -176,7 +176,7 @@ void binary_row_ref(Binary op, const float* a, int64_t sa, const float* b, int64
 
 void affine(const float* x, float s, float t, float* y, int64_t n) {
   const fvec sv(s), tv(t);
-  simd::map1(x, y, n, [&](fvec v) { return xsimd::fma(v, sv, tv); });
+  simd::map1(x, y, n, [&](fvec v) { return simd::fma(v, sv, tv); });
 }
 void affine_ref(const float* x, float s, float t, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) y[i] = std::fma(x[i], s, t);

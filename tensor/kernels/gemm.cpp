@@ -59,22 +59,6 @@ constexpr int64_t kBChunkBytes = 4 * 1024 * 1024;
 // Below this many flops a GEMM runs on the calling thread: a parallel region costs more.
 constexpr double kParallelFlops = 1 << 20;
 
-// a·b + c with one rounding wherever the target has FMA. xsimd 8.1 has no AVX-512 fma: its generic
-// `x*y + z` becomes one instruction only if the compiler contracts it, which it does at -O3 but not
-// under the sanitizers, so the kernel's bits (and the scalar shadow's match) would depend on flags.
-// (A template so that only the branch for the target's width is instantiated.)
-template <class V>
-inline V fmadd(const V& a, const V& b, const V& c) {
-#if defined(__AVX512F__)
-  if constexpr (V::size == 16) return _mm512_fmadd_ps(a, b, c);
-#endif
-#if defined(__FMA__)
-  if constexpr (V::size == 8) return _mm256_fmadd_ps(a, b, c);
-  if constexpr (V::size == 4) return _mm_fmadd_ps(a, b, c);
-#endif
-  return xsimd::fma(a, b, c);
-}
-
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
 int64_t round_up(int64_t a, int64_t b) { return ceil_div(a, b) * b; }
 
@@ -285,7 +269,7 @@ void micro_kernel(int64_t kl, const float* __restrict a, const float* __restrict
     for (int i = 0; i < R; ++i) {
       const fvec ai(a[k * kMR + i]);
 #pragma GCC unroll 4
-      for (int v = 0; v < V; ++v) acc[i][v] = fmadd(ai, bv[v], acc[i][v]);
+      for (int v = 0; v < V; ++v) acc[i][v] = simd::fma(ai, bv[v], acc[i][v]);
     }
   }
 
@@ -302,7 +286,7 @@ void micro_kernel(int64_t kl, const float* __restrict a, const float* __restrict
 #pragma GCC unroll 4
       for (int v = 0; v < V; ++v) {
         float* ci = c + i * ldc + v * kWidth;
-        fmadd(va, acc[i][v], vb * fvec::load_unaligned(ci)).store_unaligned(ci);
+        simd::fma(va, acc[i][v], vb * fvec::load_unaligned(ci)).store_unaligned(ci);
       }
   }
 }

@@ -38,7 +38,7 @@ void row_stats(const float* x, int64_t D, float eps, float& mean_out, float& rst
   j = 0;
   for (; j + kWidth <= D; j += kWidth) {
     const fvec d = simd::load(x + j) - mu_v;
-    acc2 = xsimd::fma(d, d, acc2);
+    acc2 = simd::fma(d, d, acc2);
   }
   float ss = simd::reduce_add(acc2);
   for (; j < D; ++j) ss += (x[j] - mu) * (x[j] - mu);
@@ -77,8 +77,8 @@ void row_backward(const float* dy, const float* x, const float* w, float mu, flo
     const fvec xh = (simd::load(x + j) - mu_v) * r_v;
     const fvec g = w ? d * simd::load(w + j) : d;
     acc_g += g;
-    acc_gx = xsimd::fma(g, xh, acc_gx);
-    if (col_w) simd::store(col_w + j, xsimd::fma(d, xh, simd::load(col_w + j)));
+    acc_gx = simd::fma(g, xh, acc_gx);
+    if (col_w) simd::store(col_w + j, simd::fma(d, xh, simd::load(col_w + j)));
     if (col_b) simd::store(col_b + j, simd::load(col_b + j) + d);
   }
   float sg = simd::reduce_add(acc_g), sgx = simd::reduce_add(acc_gx);

@@ -74,7 +74,7 @@ void row_forward(const float* x, float* y, int64_t N, bool log) {
 void row_backward_softmax(const float* p, const float* d_p, float* d_x, int64_t N) {
   fvec acc(0.0f);
   int64_t j = 0;
-  for (; j + kWidth <= N; j += kWidth) acc = xsimd::fma(simd::load(d_p + j), simd::load(p + j), acc);
+  for (; j + kWidth <= N; j += kWidth) acc = simd::fma(simd::load(d_p + j), simd::load(p + j), acc);
   float s = simd::reduce_add(acc);
   for (; j < N; ++j) s += d_p[j] * p[j];
   const fvec s_v(s);
@@ -142,7 +142,7 @@ void columns_forward(const float* x, float* y, int64_t N, const Columns& c, bool
 void columns_backward(const float* y, const float* d_y, float* d_x, int64_t N, const Columns& c, bool log) {
   if (!log) {
     fvec s(0.0f);
-    for (int64_t k = 0; k < N; ++k) s = xsimd::fma(c.ld(d_y + k * c.I), c.ld(y + k * c.I), s);
+    for (int64_t k = 0; k < N; ++k) s = simd::fma(c.ld(d_y + k * c.I), c.ld(y + k * c.I), s);
     for (int64_t k = 0; k < N; ++k) c.st(d_x + k * c.I, c.ld(y + k * c.I) * (c.ld(d_y + k * c.I) - s));
     return;
   }
