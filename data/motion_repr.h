@@ -30,16 +30,37 @@ Tensor joints_to_features(const Tensor& joints, const FeatureOptions& opt = {}, 
 Tensor recover_from_ric(const Tensor& features);
 
 // Forward kinematics from the features' root trajectory and 6D local rotations, with bone
-// lengths from `offsets` (22, 3) (the skeleton's rest offsets, scaled): (T, 263) -> (T, 22, 3).
+// lengths from `offsets` (22, 3) (the skeleton's rest offsets, scaled): (T, 263) -> (T, 22, 3),
+// also batched (..., T, 263) -> (..., T, 22, 3). Joints come back exactly when the offsets are
+// bone_offsets() of the skeleton (lengths along the raw directions), as HumanML3D's are.
 Tensor recover_from_rot(const Tensor& features, const Tensor& offsets);
 
 // The reference skeleton's rest offsets (22, 3), metres: SMPL-like proportions with shoulders
 // wider than hips (spec §0). The procedural corpus is built on it.
 Tensor reference_offsets();
 
+// Pelvis height of the reference skeleton standing in its rest pose with the lowest joints (the
+// feet) on the floor.
+constexpr float kReferencePelvisHeight = 0.93f;
+
+// Joint positions (22, 3) of a skeleton in its rest pose (offsets (22, 3) accumulated down the
+// tree), pelvis at (0, pelvis_height, 0), facing +Z, left = +X.
+Tensor rest_pose(const Tensor& offsets, float pelvis_height = kReferencePelvisHeight);
+
+// HumanML3D's Skeleton.get_offsets_joints: for one pose (22, 3), each joint's bone length times its
+// raw unit direction (kRawOffsets), (22, 3). These, not reference_offsets(), are the offsets that
+// recover_from_rot needs: the IK rotations take the raw directions onto the actual bones.
+Tensor bone_offsets(const Tensor& pose);
+
 // Mean and Std over clips (each (T_i, 263)), Std group-averaged as HumanML3D does (7 groups:
 // [0], [1:3], [3], ric, rot, vel, contacts). Returns (Mean (263), Std (263)).
+// This is the model's Mean/Std (dataset/HumanML3D, cal_mean_variance.ipynb: every group divided by
+// 1.0). Frames are pooled over all clips, the std is the population std (ddof 0), and a clip holding
+// a NaN is an error (HumanML3D skips such files with a print).
 std::pair<Tensor, Tensor> mean_std(const std::vector<Tensor>& clips);
+// The text-to-motion evaluator's variant (t2m_mean/t2m_std): the root groups [0], [1:3], [3] and
+// the foot contacts are further divided by feat_bias (25 there).
+std::pair<Tensor, Tensor> mean_std(const std::vector<Tensor>& clips, float feat_bias);
 Tensor normalize(const Tensor& features, const Tensor& mean, const Tensor& std);    // (x - mean) / std
 Tensor denormalize(const Tensor& features, const Tensor& mean, const Tensor& std);  // x * std + mean
 

@@ -4,8 +4,9 @@
 #   --peers  also installs the speed and parity peers (python3-torch, python3-h5py, nodejs, npm)
 #            used by bench/ and tests/parity/make_fixtures.py; the build and the tests do not need them.
 set -euo pipefail
+# chromium runs the HTML viewer's screenshot tests (headless); zlib1g-dev decodes the screenshots.
 packages=(cmake g++ make git pkg-config libxsimd-dev libhdf5-dev libcli11-dev libgtest-dev libbenchmark-dev
-          nlohmann-json3-dev)
+          nlohmann-json3-dev zlib1g-dev chromium)
 if [ "${1:-}" = "--peers" ]; then
   packages+=(python3-torch python3-h5py python3-numpy nodejs npm)
 fi

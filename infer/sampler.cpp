@@ -1,0 +1,93 @@
+// Denoiser wrappers and the sampling loop (see sampler.h).
+#include "infer/sampler.h"
+
+#include "tensor/ops.h"
+
+namespace pm::infer {
+
+MdmDenoiser::MdmDenoiser(const nn::Mdm& model, Tensor text, std::vector<uint8_t> uncond, std::vector<int64_t> lengths)
+    : model_(model), text_(std::move(text)), uncond_(std::move(uncond)), lengths_(std::move(lengths)) {}
+
+Tensor MdmDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
+  return model_.forward(x_t, IndexTensor(Shape{x_t.size(0)}, t), text_, uncond_, lengths_);
+}
+
+GuidedDenoiser::GuidedDenoiser(const nn::Mdm& model, Tensor text, std::vector<float> scale, std::vector<int64_t> lengths)
+    : model_(model), scale_(std::move(scale)) {
+  const int64_t B = text.size(0);
+  PM_CHECK(static_cast<int64_t>(scale_.size()) == B, "GuidedDenoiser: expected ", B, " guidance scales, got ",
+           scale_.size());
+  NoGradGuard no_grad;
+  text2_ = concat({text, text}, 0);
+  uncond2_.assign(2 * B, 0);
+  for (int64_t b = B; b < 2 * B; ++b) uncond2_[b] = 1;
+  if (!lengths.empty()) {
+    lengths2_ = lengths;
+    lengths2_.insert(lengths2_.end(), lengths.begin(), lengths.end());
+  }
+}
+
+Tensor GuidedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
+  const int64_t B = x_t.size(0);
+  PM_CHECK(B == static_cast<int64_t>(scale_.size()), "GuidedDenoiser: built for ", scale_.size(), " rows, got ", B);
+  std::vector<int64_t> t2 = t;
+  t2.insert(t2.end(), t.begin(), t.end());
+  Tensor both = model_.forward(concat({x_t, x_t}, 0), IndexTensor(Shape{2 * B}, t2), text2_, uncond2_, lengths2_);
+  const int64_t n = x_t.numel() / B;
+  Tensor out = Tensor::empty(x_t.shape());
+  for (int64_t b = 0; b < B; ++b) {
+    const float s = scale_[b];
+    const float* c = both.data() + b * n;
+    const float* u = both.data() + (B + b) * n;
+    float* o = out.data() + b * n;
+    for (int64_t i = 0; i < n; ++i) o[i] = u[i] + s * (c[i] - u[i]);
+  }
+  return out;
+}
+
+Tensor blend_known(const Tensor& x0_hat, const Tensor& known, const Tensor& mask) {
+  PM_CHECK(known.shape() == x0_hat.shape(), "inpainting: expected known values of shape ", x0_hat.shape(), ", got ",
+           known.shape());
+  const int64_t n = x0_hat.numel(), k = mask.numel();
+  PM_CHECK(k > 0 && n % k == 0, "inpainting: a mask of shape ", mask.shape(), " does not broadcast to ", x0_hat.shape());
+  Tensor out = Tensor::empty(x0_hat.shape());
+  for (int64_t i = 0; i < n; ++i) {
+    const float m = mask.data()[i % k];
+    out.data()[i] = x0_hat.data()[i] * (1.0f - m) + known.data()[i] * m;
+  }
+  return out;
+}
+
+InpaintedDenoiser::InpaintedDenoiser(Denoiser& inner, Tensor known, Tensor mask)
+    : inner_(inner), known_(std::move(known)), mask_(std::move(mask)) {}
+
+Tensor InpaintedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
+  return blend_known(inner_.predict_x0(x_t, t), known_, mask_);
+}
+
+Tensor sample(const GaussianDiffusion& diffusion, Denoiser& denoiser, const Shape& shape, const SampleOptions& opt) {
+  PM_CHECK(opt.gen != nullptr, "sample: a random generator is required");
+  PM_CHECK(shape.ndim() >= 1 && shape[0] > 0, "sample: expected a shape (B, ...), got ", shape);
+  PM_CHECK(opt.skip_steps >= 0 && opt.skip_steps < diffusion.num_steps(), "sample: skip_steps ", opt.skip_steps,
+           " is outside [0, ", diffusion.num_steps(), ")");
+  if (opt.init.defined())
+    PM_CHECK(opt.init.shape() == shape, "sample: expected an initial motion of shape ", shape, ", got ", opt.init.shape());
+  NoGradGuard no_grad;
+  const int64_t B = shape[0], first = diffusion.num_steps() - 1 - opt.skip_steps;
+  Tensor x = Tensor::randn(shape, *opt.gen);
+  if (opt.init.defined() || opt.skip_steps > 0) {
+    const Tensor init = opt.init.defined() ? opt.init : Tensor::zeros(shape);
+    x = diffusion.q_sample(init, std::vector<int64_t>(B, first), x, opt.noise_keep);
+  }
+  const int64_t total = first + 1;
+  for (int64_t t = first; t >= 0; --t) {
+    const Tensor x0 = denoiser.predict_x0(x, std::vector<int64_t>(B, diffusion.model_timestep(t)));
+    const Tensor noise = Tensor::randn(shape, *opt.gen);  // drawn at every step, as the original
+    x = opt.ddim ? diffusion.ddim_sample(x0, x, t, noise) : diffusion.p_sample(x0, x, t, noise, opt.noise_keep);
+    if (opt.after_step) opt.after_step(t, x);
+    if (opt.progress) opt.progress(total - t, total, "");
+  }
+  return x;
+}
+
+}  // namespace pm::infer
