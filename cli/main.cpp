@@ -7,6 +7,10 @@
 #include <fstream>
 #include <string>
 
+#include "data/export_bvh.h"
+#include "data/export_html.h"
+#include "data/export_npy.h"
+#include "data/motion_file.h"
 #include "infer/denoise_file.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
@@ -39,6 +43,13 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   app.require_subcommand(0, 1);
 
+  std::string export_in, bvh_out, npy_out, html_out;
+  auto* exporter = app.add_subcommand("export", "Convert a motion file (HDF5) to BVH, NPY or a self-contained HTML viewer");
+  exporter->add_option("input", export_in, "Motion file written by a sampler (.h5)")->required()->check(CLI::ExistingFile);
+  exporter->add_option("--bvh", bvh_out, "BVH path; one file per sample and person (name_s00[_p0].bvh)");
+  exporter->add_option("--npy", npy_out, "NPY path: joints [S, T, 22, 3] (or [S, P, T, 22, 3])");
+  exporter->add_option("--html", html_out, "HTML viewer path (plays in any browser, no network)");
+
   auto* info = app.add_subcommand("info", "Print the build: CPU, threads and SIMD target");
 
   std::string ckpt, in_path, out_path;
@@ -58,6 +69,22 @@ int main(int argc, char** argv) {
   }
   try {
     if (threads > 0) pm::set_num_threads(threads);
+    if (exporter->parsed()) {
+      if (bvh_out.empty() && npy_out.empty() && html_out.empty())
+        throw pm::Error("export: nothing to do; give at least one of --bvh, --npy, --html");
+      const pm::data::MotionFile mf = pm::data::read_motion_file(export_in);
+      if (!bvh_out.empty())
+        for (const auto& f : pm::data::export_bvh(mf, bvh_out)) std::printf("wrote %s\n", f.c_str());
+      if (!npy_out.empty()) {
+        pm::data::export_npy(mf, npy_out);
+        std::printf("wrote %s\n", npy_out.c_str());
+      }
+      if (!html_out.empty()) {
+        pm::data::write_html(html_out, mf);
+        std::printf("wrote %s\n", html_out.c_str());
+      }
+      return 0;
+    }
     if (denoise->parsed()) {
       pm::infer::denoise_file(ckpt, in_path, out_path);
       std::printf("wrote %s\n", out_path.c_str());

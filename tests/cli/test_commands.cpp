@@ -1,0 +1,80 @@
+// The priormdm executable end to end: export from a motion file to BVH, NPY and HTML, and the
+// error path (a message and a non-zero status, nothing written).
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+#include "data/bvh.h"
+#include "data/motion_file.h"
+#include "data/npy.h"
+#include "support/synthetic_motion.h"
+
+namespace pm {
+namespace {
+
+namespace fs = std::filesystem;
+
+class Cli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("pm_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
+            std::to_string(::getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string path(const std::string& n) const { return (dir_ / n).string(); }
+  // Runs priormdm with `args`; returns the exit status and fills `out` with stdout and stderr.
+  int run(const std::string& args, std::string& out) const {
+    const std::string log = path("log.txt");
+    const int rc = std::system((std::string(PM_BINARY_DIR) + "/priormdm " + args + " > " + log + " 2>&1").c_str());
+    std::ifstream in(log);
+    out.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    return rc;
+  }
+  fs::path dir_;
+};
+
+TEST_F(Cli, ExportWritesBvhNpyAndHtml) {
+  data::MotionFile mf;
+  Tensor one = testing::synthetic_motion(30);  // (30, 22, 3)
+  mf.joints = Tensor::empty(Shape{2, 30, 22, 3});
+  std::copy(one.data(), one.data() + one.numel(), mf.joints.data());
+  std::copy(one.data(), one.data() + one.numel(), mf.joints.data() + one.numel());
+  mf.lengths = {30, 20};
+  mf.texts = {"a person walks", "a person walks again"};
+  data::write_motion_file(path("m.h5"), mf);
+  std::string out;
+  ASSERT_EQ(run("export " + path("m.h5") + " --bvh " + path("m.bvh") + " --npy " + path("m.npy") + " --html " +
+                    path("m.html"),
+                out),
+            0)
+      << out;
+  EXPECT_TRUE(fs::exists(path("m_s00.bvh"))) << out;
+  EXPECT_TRUE(fs::exists(path("m_s01.bvh"))) << out;
+  EXPECT_EQ(data::read_bvh(path("m_s01.bvh")).frames, 20);  // cut to its length
+  data::NpyArray npy = data::read_npy(path("m.npy"));
+  EXPECT_EQ(npy.shape, (Shape{2, 30, 22, 3}));
+  EXPECT_GT(fs::file_size(path("m.html")), 1000u);
+  EXPECT_NE(out.find("wrote"), std::string::npos);
+}
+
+TEST_F(Cli, ErrorsGiveAMessageAndAStatus) {
+  std::string out;
+  EXPECT_NE(run("export " + path("missing.h5") + " --npy " + path("x.npy"), out), 0);
+  EXPECT_NE(out.find("missing.h5"), std::string::npos) << out;
+  std::ofstream(path("bad.h5")) << "not hdf5";
+  EXPECT_NE(run("export " + path("bad.h5") + " --npy " + path("x.npy"), out), 0);
+  EXPECT_NE(out.find("not an HDF5 file"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(path("x.npy")));
+  EXPECT_NE(run("export " + path("bad.h5"), out), 0);
+  EXPECT_NE(out.find("nothing to do"), std::string::npos) << out;
+  EXPECT_EQ(run("--help", out), 0);
+  EXPECT_NE(out.find("denoise"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace pm
