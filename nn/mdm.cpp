@@ -17,7 +17,7 @@ void read(const nlohmann::json& j, const char* key, V& out) {
 }
 const char* kKnownKeys[] = {"arch", "latent_dim", "layers", "heads", "ff_size", "dropout", "activation", "njoints",
                             "nfeats", "data_rep", "cond_mode", "dataset", "clip_dim", "cond_mask_prob",
-                            "mask_frames", "norm_first"};
+                            "mask_frames", "norm_first", "text_encoder"};
 }  // namespace
 
 nlohmann::json MdmConfig::to_json() const {
@@ -38,6 +38,7 @@ nlohmann::json MdmConfig::to_json() const {
   j["cond_mask_prob"] = cond_mask_prob;
   j["mask_frames"] = mask_frames;
   j["norm_first"] = norm_first;
+  j["text_encoder"] = text_encoder;
   return j;
 }
 
@@ -60,6 +61,7 @@ MdmConfig MdmConfig::from_json(const nlohmann::json& j) {
   read(j, "cond_mask_prob", c.cond_mask_prob);
   read(j, "mask_frames", c.mask_frames);
   read(j, "norm_first", c.norm_first);
+  if (j.contains("text_encoder")) c.text_encoder = j.at("text_encoder");
   c.extra = j;
   for (const char* k : kKnownKeys) c.extra.erase(k);
   PM_CHECK(c.arch == "trans_enc", "MDM config: arch '", c.arch, "' is not supported (expected trans_enc)");
@@ -73,6 +75,11 @@ MdmConfig MdmConfig::from_json(const nlohmann::json& j) {
   PM_CHECK(c.cond_mode == "text" || c.cond_mode == "no_cond", "MDM config: cond_mode '", c.cond_mode,
            "' is not supported (expected text or no_cond)");
   parse_activation(c.activation);
+  if (!c.text_encoder.is_null()) {
+    const BuiltinTextOptions t = BuiltinTextOptions::from_json(c.text_encoder);
+    PM_CHECK(t.output_dim == c.clip_dim, "MDM config: the built-in text encoder's output_dim ", t.output_dim,
+             " must equal clip_dim ", c.clip_dim);
+  }
   return c;
 }
 
@@ -93,6 +100,15 @@ Mdm::Mdm(const MdmConfig& c, Generator& init) : config(c) {
   embed_text = c.cond_mode == "text" ? &register_module("embed_text", std::make_unique<Linear>(c.clip_dim, D, init)) : nullptr;
   auto& output_process = register_module("output_process", std::make_unique<ModuleList>());
   pose_final = &output_process.add_named("poseFinal", std::make_unique<Linear>(D, c.input_feats(), init));
+  if (!c.text_encoder.is_null())
+    text_encoder_ = &register_module(
+        "text_encoder", std::make_unique<BuiltinTextEncoder>(BuiltinTextOptions::from_json(c.text_encoder), init));
+}
+
+Tensor Mdm::encode_text(const std::vector<std::string>& texts, std::vector<std::string>* unknown) const {
+  PM_CHECK(text_encoder_ != nullptr, "MDM: this model uses CLIP text embeddings; it has no built-in text encoder "
+                                     "(pass embeddings from the CLIP encoder instead)");
+  return text_encoder_->encode(texts, unknown);
 }
 
 Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond,

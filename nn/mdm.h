@@ -12,6 +12,7 @@
 
 #include "nn/checkpoint.h"
 #include "nn/layers.h"
+#include "nn/text_encoder.h"
 
 namespace pm::nn {
 
@@ -27,6 +28,10 @@ struct MdmConfig {
   float cond_mask_prob = 0.1f;
   bool mask_frames = false;  // key-padding mask over padded frames (not in the original checkpoints)
   bool norm_first = false;
+  // The text encoder the model was trained with: null for CLIP (kept outside the checkpoint, as the
+  // original does), or the built-in encoder's options ({"type": "builtin", "vocab": [...], ...}),
+  // whose weights are then part of the state dict under text_encoder.*.
+  nlohmann::json text_encoder;
   nlohmann::json extra;      // every other args.json key, kept so a round trip loses nothing
 
   int64_t input_feats() const { return njoints * nfeats; }
@@ -46,6 +51,11 @@ class Mdm : public Module {
   Tensor forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond = {},
                  const std::vector<int64_t>& lengths = {}) const;
 
+  // Encodes captions with the built-in encoder (recorded on the tape in training). Throws for
+  // CLIP models, whose embeddings the caller computes. Unknown words are appended to `unknown`.
+  Tensor encode_text(const std::vector<std::string>& texts, std::vector<std::string>* unknown = nullptr) const;
+  bool has_builtin_text_encoder() const { return text_encoder_ != nullptr; }
+
   // The state-dict names whose absence a loader may repair (the two pe tables).
   static std::vector<std::string> regenerable_keys() {
     return {"sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"};
@@ -58,6 +68,9 @@ class Mdm : public Module {
   TimestepEmbedder* embed_timestep;
   Linear* embed_text;
   Linear* pose_final;       // output_process.poseFinal
+
+ private:
+  BuiltinTextEncoder* text_encoder_ = nullptr;
 };
 
 // MDM checkpoints (nn/checkpoint.h's format). load_mdm builds the model from the file's config,

@@ -1,0 +1,266 @@
+// Writing the procedural corpus (see corpus.h). Clips are generated in batches: within a batch,
+// parallel over clips (each clip's numbers come from its own counter-based stream and each writes
+// its own files, so the output does not depend on the thread count); between batches, progress is
+// reported on the calling thread. Mean/Std are computed once at the end, over the train clips in
+// id order.
+#include "data/synth/corpus.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "data/motion_repr.h"
+#include "data/npy.h"
+#include "data/skeleton.h"
+#include "data/synth/captions.h"
+#include "data/synth/families.h"
+#include "data/synth/kinematics.h"
+#include "tensor/check.h"
+#include "tensor/parallel.h"
+
+namespace pm::data::synth {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Streams of the per-clip generators other than the motion itself.
+constexpr uint64_t kCaptionKey = 0x6361707469306e73ull;
+constexpr uint64_t kSplitKey = 0x73706c6974733031ull;
+constexpr int64_t kBatch = 64;
+
+std::string clip_id(int64_t i) {
+  char buf[24];
+  std::snprintf(buf, sizeof buf, "%06lld", static_cast<long long>(i));
+  return buf;
+}
+
+void write_text(const fs::path& path, const std::string& text) {
+  std::ofstream f(path, std::ios::binary);
+  PM_CHECK(f.good(), "synth: cannot write ", path.string());
+  f << text;
+  PM_CHECK(f.good(), "synth: write failed for ", path.string());
+}
+
+void make_dir(const fs::path& p) {
+  std::error_code ec;
+  fs::create_directories(p, ec);
+  PM_CHECK(!ec, "synth: cannot create folder ", p.string(), ": ", ec.message());
+}
+
+std::string json_string(const std::string& s) {
+  std::string out = "\"";
+  for (char c : s) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
+std::string json_number(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+std::string label_json(const MotionLabel& l, const std::string& split, int64_t frames, const std::string& mirror_of) {
+  std::ostringstream o;
+  o << "{\"family\": " << json_string(l.family) << ", \"split\": " << json_string(split) << ", \"frames\": " << frames;
+  o << ", \"mirror_of\": " << (mirror_of.empty() ? "null" : json_string(mirror_of));
+  o << ", \"overlay\": " << (l.overlay.empty() ? "null" : json_string(l.overlay));
+  if (!l.overlay.empty()) o << ", \"overlay_side\": " << json_string(l.overlay_side);
+  o << ", \"params\": {";
+  bool first = true;
+  for (const auto& [k, v] : l.words) o << (first ? "" : ", ") << json_string(k) << ": " << json_string(v), first = false;
+  for (const auto& [k, v] : l.numbers) o << (first ? "" : ", ") << json_string(k) << ": " << json_number(v), first = false;
+  o << "}}";
+  return o.str();
+}
+
+std::string caption_lines(const std::vector<std::string>& captions) {
+  std::string out;
+  for (const std::string& c : captions) out += c + "#" + token_line(c) + "#0.0#0.0\n";
+  return out;
+}
+
+// Runs f(i) for i in [0, n) in batches, parallel within a batch, reporting progress between them.
+template <class F>
+void batched(int64_t n, const ProgressFn& progress, F&& f) {
+  for (int64_t lo = 0; lo < n; lo += kBatch) {
+    const int64_t hi = std::min(n, lo + kBatch);
+    // One clip per task: clips differ in length and family, and each writes only its own files.
+    parallel_for(hi - lo, 1, [&](int64_t a, int64_t b) {
+      for (int64_t i = lo + a; i < lo + b; ++i) f(i);
+    });
+    if (progress) progress(hi, n);
+  }
+}
+
+struct ThreadScope {
+  int saved;
+  explicit ThreadScope(int n) : saved(num_threads()) {
+    if (n > 0) set_num_threads(n);
+  }
+  ~ThreadScope() { set_num_threads(saved); }
+};
+
+void write_single(const SynthOptions& opt, const ProgressFn& progress) {
+  const fs::path root(opt.out);
+  for (const char* d : {"new_joints", "new_joint_vecs", "texts"}) make_dir(root / d);
+  const int64_t n = opt.clips;
+  const int copies = opt.mirrors ? 2 : 1;
+  std::vector<std::string> split(n), labels(n * copies);
+  std::vector<std::string> family(n);
+  std::vector<Tensor> features(n * copies);
+  batched(n, progress, [&](int64_t i) {
+    const SynthClip clip = generate_clip(opt.seed, i);
+    Rng split_rng(opt.seed ^ kSplitKey, static_cast<uint64_t>(i));
+    const float u = split_rng.uniform();
+    // HumanML3D's proportions: 80 % train, 5 % val, 15 % test.
+    split[i] = u < 0.80f ? "train" : u < 0.85f ? "val" : "test";
+    family[i] = clip.label.family;
+    Rng cap_rng(opt.seed ^ kCaptionKey, static_cast<uint64_t>(i));
+    const std::vector<std::string> caps = make_captions(clip.label, cap_rng, 3);
+    for (int m = 0; m < copies; ++m) {
+      const std::string id = (m ? "M" : "") + clip_id(i);
+      const Tensor joints = m ? mirror_joints(clip.joints) : clip.joints;
+      Tensor canonical;
+      Tensor feats = joints_to_features(joints, FeatureOptions{}, &canonical);
+      write_npy((root / "new_joints" / (id + ".npy")).string(), canonical);
+      write_npy((root / "new_joint_vecs" / (id + ".npy")).string(), feats);
+      std::vector<std::string> text = caps;
+      if (m)
+        for (std::string& c : text) c = mirror_caption(c);
+      write_text(root / "texts" / (id + ".txt"), caption_lines(text));
+      const MotionLabel lab = m ? mirror_label(clip.label) : clip.label;
+      labels[i * copies + m] = json_string(id) + ": " + label_json(lab, split[i], clip.joints.size(0), m ? clip_id(i) : "");
+      if (split[i] == "train") features[i * copies + m] = feats;
+    }
+  });
+  std::vector<Tensor> train;
+  for (const Tensor& f : features)
+    if (f.defined()) train.push_back(f);
+  PM_CHECK(!train.empty(), "synth: no train clips (clips = ", n, "); use more clips");
+  const auto [mean, std] = mean_std(train);
+  write_npy((root / "Mean.npy").string(), mean);
+  write_npy((root / "Std.npy").string(), std);
+
+  std::string lists[3], fam;
+  for (int64_t i = 0; i < n; ++i) {
+    const int s = split[i] == "train" ? 0 : split[i] == "val" ? 1 : 2;
+    for (int m = 0; m < copies; ++m) lists[s] += (m ? "M" : "") + clip_id(i) + "\n";
+    fam += clip_id(i) + " " + family[i] + "\n";
+    if (opt.mirrors) fam += "M" + clip_id(i) + " " + family[i] + "\n";
+  }
+  write_text(root / "train.txt", lists[0]);
+  write_text(root / "val.txt", lists[1]);
+  write_text(root / "test.txt", lists[2]);
+  write_text(root / "train_val.txt", lists[0] + lists[1]);
+  write_text(root / "all.txt", lists[0] + lists[1] + lists[2]);
+  write_text(root / "families.txt", fam);
+  std::string json = "{\n\"format\": 1,\n\"fps\": 20,\n\"families\": [";
+  for (size_t k = 0; k < family_names().size(); ++k) json += (k ? ", " : "") + json_string(family_names()[k]);
+  json += "],\n\"clips\": {\n";
+  for (size_t k = 0; k < labels.size(); ++k) json += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
+  json += "}\n}\n";
+  write_text(root / "labels.json", json);
+}
+
+// Yaw (about +Y) that takes the xz directions of `world` frame 0 onto those of `canon` frame 0,
+// from all joints relative to the root: the canonicalisation's rotation, read off its result.
+float canonical_yaw(const Tensor& world, const Tensor& canon) {
+  const float* w = world.data();
+  const float* c = canon.data();
+  double s = 0, k = 0;
+  for (int j = 1; j < kJoints; ++j) {
+    const double ax = w[3 * j] - w[0], az = w[3 * j + 2] - w[2];
+    const double bx = c[3 * j] - c[0], bz = c[3 * j + 2] - c[2];
+    s += az * bx - ax * bz;
+    k += ax * bx + az * bz;
+  }
+  return static_cast<float>(std::atan2(s, k));
+}
+
+Tensor canon_vector(float yaw, float tx, float tz) {
+  // R rotates world -> this person's canonical frame; rows 0 and 1 of the yaw matrix
+  // [[c, 0, s], [0, 1, 0], [-s, 0, c]] (yaw_rotate's convention), then the translation.
+  const float c = std::cos(yaw), s = std::sin(yaw);
+  return Tensor::from_vector(Shape{9}, {c, 0, s, 0, 1, 0, tx, 0, tz});
+}
+
+void write_two_person(const SynthOptions& opt, const ProgressFn& progress) {
+  const fs::path root(opt.out);
+  const char* split_names[3] = {"train", "validation", "test"};
+  for (const char* s : split_names)
+    for (const char* d : {"new_joint_vecs", "new_joints", "canon_data", "text"}) make_dir(root / d / s);
+  const int64_t counts[3] = {opt.train_pairs, opt.val_pairs, opt.test_pairs};
+  const int64_t n = counts[0] + counts[1] + counts[2];
+  std::vector<std::string> labels(n);
+  std::vector<Tensor> features(n * 4);
+  batched(n, progress, [&](int64_t i) {
+    const int sp = i < counts[0] ? 0 : i < counts[0] + counts[1] ? 1 : 2;
+    const std::string seq = "synth_" + clip_id(i);
+    const SynthPair pair = generate_pair(opt.seed, i);
+    const int copies = opt.mirrors ? 2 : 1;
+    for (int m = 0; m < copies; ++m) {
+      Tensor w[2], canon[2], feats[2];
+      float yaw[2], ox[2], oz[2];
+      for (int p = 0; p < 2; ++p) {
+        w[p] = m ? mirror_joints(pair.joints[p]) : pair.joints[p];
+        feats[p] = joints_to_features(w[p], FeatureOptions{}, &canon[p]);
+        yaw[p] = canonical_yaw(w[p], canon[p]);
+        ox[p] = w[p].data()[0], oz[p] = w[p].data()[2];
+      }
+      // World frame for the canon: person 0's canonical axes, origin at the pair's midpoint.
+      const float mx = 0.5f * (ox[0] + ox[1]), mz = 0.5f * (oz[0] + oz[1]);
+      for (int p = 0; p < 2; ++p) {
+        const V3 t = yaw_rotate(V3{ox[p] - mx, 0, oz[p] - mz}, yaw[0]);
+        const std::string name = seq + "_p" + std::to_string(p) + (m ? "_M" : "");
+        write_npy((root / "new_joint_vecs" / split_names[sp] / (name + ".npy")).string(), feats[p]);
+        write_npy((root / "new_joints" / split_names[sp] / (name + ".npy")).string(), canon[p]);
+        write_npy((root / "canon_data" / split_names[sp] / (name + ".npy")).string(),
+                  canon_vector(yaw[p] - yaw[0], t.x, t.z));
+        if (sp == 0) features[i * 4 + m * 2 + p] = feats[p];
+      }
+    }
+    Rng cap_rng(opt.seed ^ kCaptionKey ^ 0x7777, static_cast<uint64_t>(i));
+    std::string text;
+    for (const std::string& c : make_pair_captions(pair.label, cap_rng, 5)) text += c + "\n";
+    write_text(root / "text" / split_names[sp] / (seq + "_p0.txt"), text);
+    labels[i] = json_string(seq) + ": " + label_json(pair.label, split_names[sp], pair.joints[0].size(0), "");
+  });
+  std::vector<Tensor> train;
+  for (const Tensor& f : features)
+    if (f.defined()) train.push_back(f);
+  if (!train.empty()) {
+    const auto [mean, std] = mean_std(train);
+    write_npy((root / "Mean.npy").string(), mean);
+    write_npy((root / "Std.npy").string(), std);
+  }
+  std::string json = "{\n\"format\": 1,\n\"fps\": 20,\n\"interactions\": [";
+  for (size_t k = 0; k < interaction_names().size(); ++k) json += (k ? ", " : "") + json_string(interaction_names()[k]);
+  json += "],\n\"sequences\": {\n";
+  for (size_t k = 0; k < labels.size(); ++k) json += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
+  json += "}\n}\n";
+  write_text(root / "labels.json", json);
+}
+
+}  // namespace
+
+void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
+  PM_CHECK(!opt.out.empty(), "synth: an output folder is required (--out DIR)");
+  PM_CHECK(opt.threads >= 0, "synth: threads must be >= 0, got ", opt.threads);
+  ThreadScope threads(opt.threads);
+  if (opt.two_person) {
+    PM_CHECK(opt.train_pairs >= 1 && opt.val_pairs >= 0 && opt.test_pairs >= 0,
+             "synth: expected train pairs >= 1 and val/test pairs >= 0, got ", opt.train_pairs, "/", opt.val_pairs, "/",
+             opt.test_pairs);
+    write_two_person(opt, progress);
+  } else {
+    PM_CHECK(opt.clips >= 1, "synth: expected clips >= 1, got ", opt.clips);
+    write_single(opt, progress);
+  }
+}
+
+}  // namespace pm::data::synth

@@ -1,0 +1,394 @@
+// The procedural corpus: physical plausibility of every family (bone lengths, floor, foot skating
+// as OmniControl measures it, accelerations, knee limits, lengths), captions and token lines, the
+// HumanML3D folder layout, determinism across thread counts, and the two-person canon round trip.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <sstream>
+
+#include "data/motion_repr.h"
+#include "data/npy.h"
+#include "data/skeleton.h"
+#include "data/synth/captions.h"
+#include "data/synth/corpus.h"
+#include "data/synth/families.h"
+#include "data/synth/kinematics.h"
+
+namespace pm::data::synth {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct P3 {
+  const Tensor& j;
+  float at(int t, int k, int a) const { return j.data()[(static_cast<int64_t>(t) * kJoints + k) * 3 + a]; }
+  V3 v(int t, int k) const { return {at(t, k, 0), at(t, k, 1), at(t, k, 2)}; }
+  int T() const { return static_cast<int>(j.size(0)); }
+};
+
+double max_bone_deviation(const Tensor& joints) {
+  P3 p{joints};
+  double worst = 0;
+  for (int k = 1; k < kJoints; ++k) {
+    const float l0 = norm(p.v(0, k) - p.v(0, kParents[k]));
+    for (int t = 0; t < p.T(); ++t) worst = std::max(worst, double(std::fabs(norm(p.v(t, k) - p.v(t, kParents[k])) - l0)));
+  }
+  return worst;
+}
+
+double min_foot_height(const Tensor& joints) {
+  P3 p{joints};
+  double lo = 1e9;
+  for (int t = 0; t < p.T(); ++t)
+    for (int k : {kLeftAnkle, kRightAnkle, kLeftFoot, kRightFoot}) lo = std::min(lo, double(p.at(t, k, 1)));
+  return lo;
+}
+
+// OmniControl's foot skating ratio (spec §6.4): frames where a foot joint (10, 11) is below 5 cm in
+// two consecutive frames and its xz speed exceeds 0.5 m/s both per frame and in a 5-frame moving
+// average, divided by T - 1.
+double skating_ratio(const Tensor& joints) {
+  P3 p{joints};
+  const int T = p.T();
+  std::vector<std::vector<float>> speed(2, std::vector<float>(T - 1));
+  for (int f = 0; f < 2; ++f)
+    for (int t = 0; t + 1 < T; ++t) {
+      const int k = f == 0 ? kLeftFoot : kRightFoot;
+      const float dx = p.at(t + 1, k, 0) - p.at(t, k, 0), dz = p.at(t + 1, k, 2) - p.at(t, k, 2);
+      speed[f][t] = std::sqrt(dx * dx + dz * dz) * kFps;
+    }
+  int skating = 0;
+  for (int t = 0; t + 1 < T; ++t) {
+    bool any = false;
+    for (int f = 0; f < 2; ++f) {
+      const int k = f == 0 ? kLeftFoot : kRightFoot;
+      if (!(p.at(t, k, 1) < 0.05f && p.at(t + 1, k, 1) < 0.05f)) continue;
+      float avg = 0;
+      int n = 0;
+      for (int q = std::max(0, t - 2); q <= std::min(T - 2, t + 2); ++q) avg += speed[f][q], ++n;
+      if (speed[f][t] > 0.5f && avg / n > 0.5f) any = true;
+    }
+    skating += any;
+  }
+  return double(skating) / (T - 1);
+}
+
+double max_acceleration(const Tensor& joints) {  // metres / frame²
+  P3 p{joints};
+  double worst = 0;
+  for (int t = 1; t + 1 < p.T(); ++t)
+    for (int k = 0; k < kJoints; ++k)
+      worst = std::max(worst, double(norm(p.v(t + 1, k) - p.v(t, k) * 2.0f + p.v(t - 1, k))));
+  return worst;
+}
+
+// Knee flexion in degrees (0 = straight) and whether it ever bends backwards: the bend must be
+// towards the front, i.e. (thigh x shank) points to the body's left for a forward bend.
+void knee_range(const Tensor& joints, double* max_flex, double* min_signed) {
+  P3 p{joints};
+  *max_flex = 0, *min_signed = 1;
+  for (int t = 0; t < p.T(); ++t) {
+    const V3 left = p.v(t, kLeftHip) - p.v(t, kRightHip);
+    for (int s = 0; s < 2; ++s) {
+      const V3 u = p.v(t, s ? kRightKnee : kLeftKnee) - p.v(t, s ? kRightHip : kLeftHip);
+      const V3 w = p.v(t, s ? kRightAnkle : kLeftAnkle) - p.v(t, s ? kRightKnee : kLeftKnee);
+      const double c = dot(u, w) / (norm(u) * norm(w));
+      const double flex = std::acos(std::clamp(c, -1.0, 1.0)) * 180.0 / kPi;
+      *max_flex = std::max(*max_flex, flex);
+      if (flex > 10) *min_signed = std::min(*min_signed, double(dot(cross(u, w), left) / (norm(u) * norm(w) * norm(left))));
+    }
+  }
+}
+
+double mean_root_speed(const Tensor& joints) {  // m/s over the clip
+  P3 p{joints};
+  double d = 0;
+  for (int t = 0; t + 1 < p.T(); ++t) {
+    V3 a = p.v(t, kPelvis), b = p.v(t + 1, kPelvis);
+    a.y = b.y = 0;
+    d += norm(b - a);
+  }
+  return d * kFps / (p.T() - 1);
+}
+
+// Families whose motion is calm by nature; everything else may be impulsive (feet in a run swing
+// from rest to ~2x body speed within ~8 frames, a kick or a punch within ~6).
+const std::set<std::string> kCalm = {"idle", "bow", "squat", "sit_down", "stand_up", "raise_arms", "clap", "wave"};
+
+TEST(Synth, EveryFamilyIsPhysicallyPlausible) {
+  const auto& names = family_names();
+  ASSERT_GE(names.size(), 20u);
+  double skate_sum = 0;
+  int clips = 0;
+  for (const std::string& fam : names) {
+    for (int k = 0; k < 3; ++k) {
+      const SynthClip c = generate_family_clip(fam, 11, 1000 + k);
+      SCOPED_TRACE(fam + " #" + std::to_string(k));
+      EXPECT_EQ(c.label.family, fam);
+      const int64_t T = c.joints.size(0);
+      EXPECT_GE(T, 40);
+      EXPECT_LE(T, kMaxFrames);
+      EXPECT_LT(max_bone_deviation(c.joints), 1e-3);
+      EXPECT_GE(min_foot_height(c.joints), -0.01);
+      const double skate = skating_ratio(c.joints);
+      EXPECT_LT(skate, 0.05);
+      skate_sum += skate, ++clips;
+      // At 20 fps, 1 cm/frame² is 4 m/s². Calm motions stay under 8 cm/frame² (a hand swung from
+      // the side to overhead in 0.8 s peaks near there); impulsive ones under 30 cm/frame², below
+      // what a one-frame 15 cm jump (the kind of glitch this guards against) would give.
+      EXPECT_LT(max_acceleration(c.joints), kCalm.count(fam) ? 0.08 : 0.30);
+      double flex, sign;
+      knee_range(c.joints, &flex, &sign);
+      EXPECT_LE(flex, 150.0);
+      EXPECT_GT(sign, -0.1) << "a knee bends backwards";
+      // Every clip starts at the origin on the floor.
+      EXPECT_NEAR(c.joints.data()[0], 0.0f, 1e-4);
+      EXPECT_NEAR(c.joints.data()[2], 0.0f, 1e-4);
+    }
+  }
+  EXPECT_LT(skate_sum / clips, 0.02);
+}
+
+TEST(Synth, FamiliesAreDistinguishableFromMotion) {
+  auto stats = [](const std::string& fam, int k, double* speed, double* wrist_over_head) {
+    const SynthClip c = generate_family_clip(fam, 5, k);
+    P3 p{c.joints};
+    *speed = mean_root_speed(c.joints);
+    *wrist_over_head = -1;
+    for (int t = 0; t < p.T(); ++t)
+      *wrist_over_head = std::max(*wrist_over_head, double(std::max(p.at(t, kLeftWrist, 1), p.at(t, kRightWrist, 1)) -
+                                                           p.at(t, kHead, 1)));
+  };
+  for (int k = 0; k < 6; ++k) {
+    double walk, run, idle, wave, h;
+    stats("walk", k, &walk, &h);
+    stats("run", k, &run, &h);
+    stats("idle", k, &idle, &h);
+    EXPECT_LT(h, -0.3) << "idle hands hang";
+    stats("wave", k, &wave, &h);
+    EXPECT_GT(h, -0.25) << "a waving hand reaches head height";
+    EXPECT_LT(idle, 0.05);
+    EXPECT_LT(wave, 0.05);
+    EXPECT_GT(walk, 0.4);
+    EXPECT_LT(walk, 1.7);
+    EXPECT_GT(run, 2.0);
+  }
+}
+
+TEST(Synth, SameSeedSameClipAndMirrorLabels) {
+  const SynthClip a = generate_clip(3, 17), b = generate_clip(3, 17), c = generate_clip(4, 17);
+  ASSERT_EQ(a.joints.shape(), b.joints.shape());
+  EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
+  EXPECT_TRUE(c.joints.shape() != a.joints.shape() || c.joints.to_vector() != a.joints.to_vector());
+  MotionLabel l;
+  l.family = "wave";
+  l.words = {{"hand", "left"}};
+  EXPECT_EQ(mirror_label(l).word("hand"), "right");
+  EXPECT_EQ(mirror_caption("a man waves the left hand, then the right one"), "a man waves the right hand, then the left one");
+}
+
+TEST(Synth, CaptionsUseTheLexiconAndTokenFormat) {
+  std::set<std::string> distinct;
+  for (int64_t i = 0; i < 220; ++i) {
+    const SynthClip c = generate_clip(9, i);
+    Rng r(77, static_cast<uint64_t>(i));
+    const auto caps = make_captions(c.label, r, 3);
+    ASSERT_EQ(caps.size(), 3u);
+    EXPECT_EQ(std::set<std::string>(caps.begin(), caps.end()).size(), 3u) << c.label.family;
+    for (const std::string& cap : caps) {
+      distinct.insert(cap);
+      EXPECT_TRUE(unknown_words(cap).empty()) << cap << ": " << unknown_words(cap)[0];
+      EXPECT_TRUE(unknown_words(mirror_caption(cap)).empty()) << cap;
+      std::istringstream toks(token_line(cap));
+      std::string tok;
+      while (toks >> tok) EXPECT_NE(tok.find('/'), std::string::npos) << tok;
+    }
+  }
+  EXPECT_GT(distinct.size(), 400u) << "captions should vary";
+  EXPECT_EQ(token_line("A person walks forward slowly."), "a/DET person/NOUN walk/VERB forward/ADV slowly/ADV");
+  EXPECT_EQ(token_line("waves the left hand"), "wave/VERB the/DET left/ADJ hand/NOUN");
+  for (const std::string& fam : interaction_names()) {
+    MotionLabel l;
+    l.family = fam;
+    Rng r(1, 2);
+    for (const std::string& cap : make_pair_captions(l, r, 5)) EXPECT_TRUE(unknown_words(cap).empty()) << cap;
+  }
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream f(p, std::ios::binary);
+  std::ostringstream s;
+  s << f.rdbuf();
+  return s.str();
+}
+
+std::vector<std::string> lines(const fs::path& p) {
+  std::vector<std::string> out;
+  std::istringstream s(slurp(p));
+  std::string l;
+  while (std::getline(s, l))
+    if (!l.empty()) out.push_back(l);
+  return out;
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("pm_synth_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p;
+}
+
+std::map<std::string, std::string> folder_bytes(const fs::path& root) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) out[fs::relative(e.path(), root).string()] = slurp(e.path());
+  return out;
+}
+
+TEST(Synth, CorpusLayoutAndDeterminismAcrossThreads) {
+  const fs::path a = temp_dir("a"), b = temp_dir("b");
+  SynthOptions opt;
+  opt.seed = 21, opt.clips = 48, opt.threads = 1, opt.out = a.string();
+  int64_t last = 0, calls = 0;
+  synthesize_corpus(opt, [&](int64_t done, int64_t total) {
+    EXPECT_EQ(total, 48);
+    EXPECT_GT(done, last);
+    last = done, ++calls;
+  });
+  EXPECT_EQ(last, 48);
+  EXPECT_GE(calls, 1);
+  opt.threads = 2, opt.out = b.string();
+  synthesize_corpus(opt);
+  const auto fa = folder_bytes(a), fb = folder_bytes(b);
+  EXPECT_EQ(fa.size(), fb.size());
+  for (const auto& [name, bytes] : fa) {
+    ASSERT_TRUE(fb.count(name)) << name;
+    EXPECT_TRUE(bytes == fb.at(name)) << name << " differs between 1 and 2 threads";
+  }
+
+  // Layout: every split id has its three files; splits partition all ids, mirrors included.
+  std::set<std::string> all;
+  for (const char* s : {"train.txt", "val.txt", "test.txt"})
+    for (const std::string& id : lines(a / s)) EXPECT_TRUE(all.insert(id).second) << id << " in two splits";
+  EXPECT_EQ(all.size(), 96u);
+  EXPECT_EQ(lines(a / "all.txt").size(), 96u);
+  EXPECT_EQ(lines(a / "families.txt").size(), 96u);
+  EXPECT_FALSE(lines(a / "train.txt").empty());
+  const std::string labels = slurp(a / "labels.json");
+  for (const std::string& id : all) {
+    SCOPED_TRACE(id);
+    const Tensor joints = read_npy_tensor((a / "new_joints" / (id + ".npy")).string());
+    const Tensor feats = read_npy_tensor((a / "new_joint_vecs" / (id + ".npy")).string());
+    ASSERT_EQ(joints.ndim(), 3);
+    EXPECT_EQ(joints.size(1), kJoints);
+    EXPECT_EQ(feats.shape(), (Shape{joints.size(0) - 1, kFeatures}));
+    EXPECT_GE(joints.size(0), 40);
+    EXPECT_LE(joints.size(0), kMaxFrames);
+    // The written (canonical) joints keep the generator's guarantees.
+    EXPECT_LT(max_bone_deviation(joints), 1e-3);
+    EXPECT_GE(min_foot_height(joints), -0.01);
+    const auto text = lines(a / "texts" / (id + ".txt"));
+    ASSERT_EQ(text.size(), 3u);
+    for (const std::string& l : text) {
+      // caption#tokens#0.0#0.0
+      std::vector<std::string> parts;
+      std::stringstream ss(l);
+      std::string part;
+      while (std::getline(ss, part, '#')) parts.push_back(part);
+      ASSERT_EQ(parts.size(), 4u) << l;
+      EXPECT_FALSE(parts[0].empty());
+      EXPECT_EQ(parts[1], token_line(parts[0]));
+      EXPECT_EQ(parts[2], "0.0");
+      EXPECT_EQ(parts[3], "0.0");
+    }
+    EXPECT_NE(labels.find("\"" + id + "\": {\"family\""), std::string::npos);
+    if (id[0] == 'M') {
+      const auto orig = lines(a / "texts" / (id.substr(1) + ".txt"));
+      for (size_t k = 0; k < 3; ++k) EXPECT_EQ(text[k].substr(0, text[k].find('#')), mirror_caption(orig[k].substr(0, orig[k].find('#'))));
+    }
+  }
+  const Tensor mean = read_npy_tensor((a / "Mean.npy").string()), std = read_npy_tensor((a / "Std.npy").string());
+  EXPECT_EQ(mean.shape(), (Shape{kFeatures}));
+  EXPECT_EQ(std.shape(), (Shape{kFeatures}));
+  for (float s : std.to_vector()) EXPECT_GT(s, 0.0f);
+  EXPECT_NEAR(mean.data()[3], 0.9f, 0.12f) << "mean root height";
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+TEST(Synth, TwoPersonLayoutAndCanonRoundTrip) {
+  ASSERT_GE(interaction_names().size(), 8u);
+  const fs::path dir = temp_dir("pairs");
+  SynthOptions opt;
+  opt.seed = 5, opt.two_person = true, opt.out = dir.string();
+  opt.train_pairs = 8, opt.val_pairs = 1, opt.test_pairs = 1;
+  synthesize_corpus(opt);
+  int64_t seq = 0;
+  for (const auto& [split, n] : std::vector<std::pair<std::string, int>>{{"train", 8}, {"validation", 1}, {"test", 1}}) {
+    for (int k = 0; k < n; ++k, ++seq) {
+      char name[32];
+      std::snprintf(name, sizeof name, "synth_%06lld", static_cast<long long>(seq));
+      SCOPED_TRACE(name);
+      EXPECT_EQ(lines(dir / "text" / split / (std::string(name) + "_p0.txt")).size(), 5u);
+      for (const char* m : {"", "_M"}) {
+        Tensor f[2], canon[2], joints[2];
+        for (int p = 0; p < 2; ++p) {
+          const std::string file = std::string(name) + "_p" + std::to_string(p) + m + ".npy";
+          f[p] = read_npy_tensor((dir / "new_joint_vecs" / split / file).string());
+          canon[p] = read_npy_tensor((dir / "canon_data" / split / file).string());
+          joints[p] = read_npy_tensor((dir / "new_joints" / split / file).string());
+          ASSERT_EQ(canon[p].shape(), (Shape{9}));
+        }
+        ASSERT_EQ(f[0].shape(), f[1].shape());
+        EXPECT_GE(f[0].size(0) + 1, 80);
+        // Person 0 defines the world axes.
+        EXPECT_NEAR(canon[0].data()[0], 1.0f, 1e-5);
+        EXPECT_NEAR(canon[0].data()[2], 0.0f, 1e-5);
+        // Decode as ComMDM does: p1 <- (R0 R1^T) p1 + (t1 - t0), on recover_from_ric outputs,
+        // then compare with the generator's true relative placement, read from the world joints.
+        const Tensor r0 = recover_from_ric(f[0]), r1 = recover_from_ric(f[1]);
+        auto R = [](const Tensor& c) {  // rows 0, 1 from the 6D, row 2 = row0 x row1
+          const float* d = c.data();
+          const V3 a{d[0], d[1], d[2]}, b{d[3], d[4], d[5]};
+          return std::array<V3, 3>{a, b, cross(a, b)};
+        };
+        const auto R0 = R(canon[0]), R1 = R(canon[1]);
+        const V3 dt{canon[1].data()[6] - canon[0].data()[6], 0, canon[1].data()[8] - canon[0].data()[8]};
+        // True relative placement: regenerate the pair's world joints.
+        SynthPair pair = generate_pair(opt.seed, seq);
+        const Tensor w0 = m[0] ? mirror_joints(pair.joints[0]) : pair.joints[0];
+        const Tensor w1 = m[0] ? mirror_joints(pair.joints[1]) : pair.joints[1];
+        P3 pw0{w0}, pw1{w1}, pr0{r0}, pr1{r1};
+        // Person 0's canonical frame: its recovered root at frame 0 is the origin.
+        double worst = 0;
+        for (int t = 0; t < pr1.T(); t += 7)
+          for (int j = 0; j < kJoints; j += 3) {
+            const V3 c1 = pr1.v(t, j);
+            // M = R0 R1^T: M c = R0 (R1^T c), with R1^T c = sum_i c_i R1[i].
+            const V3 w = R1[0] * c1.x + R1[1] * c1.y + R1[2] * c1.z;
+            const V3 placed = V3{dot(R0[0], w), dot(R0[1], w), dot(R0[2], w)} + dt;
+            // Truth: p1's world joint relative to p0's world root at frame 0, in p0's canonical axes
+            // (p0 world -> canonical is the yaw that maps w0 onto r0).
+            const V3 rel_w = pw1.v(t, j) - pw0.v(0, 0);
+            const V3 c0a = pr0.v(0, kLeftShoulder) - pr0.v(0, kRightShoulder);
+            const V3 w0a = pw0.v(0, kLeftShoulder) - pw0.v(0, kRightShoulder);
+            const float yaw = std::atan2(w0a.z * c0a.x - w0a.x * c0a.z, w0a.x * c0a.x + w0a.z * c0a.z);
+            V3 truth = yaw_rotate(rel_w, yaw);
+            truth.y = pw1.at(t, j, 1);
+            V3 d = placed - truth;
+            d.y = 0;  // heights are each person's own (floor at 0 for both)
+            worst = std::max(worst, double(norm(d)));
+          }
+        EXPECT_LT(worst, 0.03) << "canon placement misses the true relative position";
+      }
+    }
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace pm::data::synth
