@@ -25,9 +25,9 @@ Progress::Progress(std::string label, std::FILE* out, int tty)
       start_(Clock::now()), last_(start_) {}
 
 std::string Progress::render(const std::string& label, int64_t done, int64_t total, double seconds,
-                             const std::string& info, bool bar) {
+                             const std::string& info, bool bar, int64_t fresh) {
   const double frac = total > 0 ? static_cast<double>(done) / static_cast<double>(total) : 0.0;
-  const double rate = seconds > 0 ? static_cast<double>(done) / seconds : 0.0;
+  const double rate = seconds > 0 ? static_cast<double>(fresh < 0 ? done : fresh) / seconds : 0.0;
   const double eta = rate > 0 ? static_cast<double>(total - done) / rate : NAN;
   char rate_s[32];
   if (rate >= 10 || rate == 0)
@@ -54,12 +54,16 @@ std::string Progress::render(const std::string& label, int64_t done, int64_t tot
 void Progress::update(int64_t done, int64_t total, const std::string& info) {
   done_ = done, total_ = total, info_ = info;
   const auto now = Clock::now();
+  if (first_done_ < 0) {  // rates count from the first update: a resumed run's earlier work is not in them
+    first_done_ = done;
+    start_ = now;
+  }
   const double since = std::chrono::duration<double>(now - last_).count();
   // A bar redraws at most 10 times a second; plain lines come every 5 s (and at the end).
   if (printed_ && done < total && since < (tty_ ? 0.1 : 5.0)) return;
   last_ = now;
   const double secs = std::chrono::duration<double>(now - start_).count();
-  const std::string line = render(label_, done, total, secs, info, tty_);
+  const std::string line = render(label_, done, total, secs, info, tty_, done - first_done_);
   if (tty_)
     std::fprintf(out_, "\r%s\033[K", line.c_str());
   else

@@ -21,9 +21,10 @@ class Progress {
   ProgressFn callback() {
     return [this](int64_t d, int64_t t, const std::string& i) { update(d, t, i); };
   }
-  // One line of the display, as drawn for `done` of `total` after `seconds` (tested directly).
+  // One line of the display, as drawn for `done` of `total` after `seconds`, of which `fresh`
+  // units were done in those seconds (tested directly).
   static std::string render(const std::string& label, int64_t done, int64_t total, double seconds,
-                            const std::string& info, bool bar);
+                            const std::string& info, bool bar, int64_t fresh = -1);
 
  private:
   using Clock = std::chrono::steady_clock;
@@ -32,6 +33,7 @@ class Progress {
   bool tty_;
   Clock::time_point start_, last_;
   int64_t done_ = 0, total_ = 0;
+  int64_t first_done_ = -1;  // the first update's count: a resumed run's rate counts only new work
   std::string info_;
   bool printed_ = false, finished_ = false;
 };
