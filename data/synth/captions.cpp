@@ -64,7 +64,7 @@ std::vector<std::string> candidates(const MotionLabel& l, Rng& r) {
   std::vector<std::string> c;
   if (f == "walk" || f == "jog" || f == "run") {
     const double v = l.number("speed_mps");
-    std::string adv = f == "walk" ? speed_adverb(v, 1.0, 1.35, r) : f == "run" ? speed_adverb(v, 3.5, 4.1, r) : "";
+    std::string adv = f == "walk" ? speed_adverb(v, 1.0, 1.35, r) : f == "run" ? speed_adverb(v, 3.3, 3.75, r) : "";
     const std::vector<std::string> verbs =
         f == "walk" ? std::vector<std::string>{"walks", "walks", "strolls", "moves"}
         : f == "jog" ? std::vector<std::string>{"jogs", "jogs", "runs slowly", "trots"}

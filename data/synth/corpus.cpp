@@ -36,6 +36,13 @@ std::string clip_id(int64_t i) {
   return buf;
 }
 
+// "000123" or its mirror "M000123".
+std::string clip_name(int64_t i, bool mirror) {
+  std::string id = clip_id(i);
+  if (mirror) id.insert(id.begin(), 'M');
+  return id;
+}
+
 void write_text(const fs::path& path, const std::string& text) {
   std::ofstream f(path, std::ios::binary);
   PM_CHECK(f.good(), "synth: cannot write ", path.string());
@@ -123,7 +130,7 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
     Rng cap_rng(opt.seed ^ kCaptionKey, static_cast<uint64_t>(i));
     const std::vector<std::string> caps = make_captions(clip.label, cap_rng, 3);
     for (int m = 0; m < copies; ++m) {
-      const std::string id = (m ? "M" : "") + clip_id(i);
+      const std::string id = clip_name(i, m != 0);
       const Tensor joints = m ? mirror_joints(clip.joints) : clip.joints;
       Tensor canonical;
       Tensor feats = joints_to_features(joints, FeatureOptions{}, &canonical);
@@ -149,9 +156,10 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
   std::string lists[3], fam;
   for (int64_t i = 0; i < n; ++i) {
     const int s = split[i] == "train" ? 0 : split[i] == "val" ? 1 : 2;
-    for (int m = 0; m < copies; ++m) lists[s] += (m ? "M" : "") + clip_id(i) + "\n";
-    fam += clip_id(i) + " " + family[i] + "\n";
-    if (opt.mirrors) fam += "M" + clip_id(i) + " " + family[i] + "\n";
+    for (int m = 0; m < copies; ++m) {
+      lists[s] += clip_name(i, m != 0) + "\n";
+      fam += clip_name(i, m != 0) + " " + family[i] + "\n";
+    }
   }
   write_text(root / "train.txt", lists[0]);
   write_text(root / "val.txt", lists[1]);

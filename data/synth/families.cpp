@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <functional>
-#include <map>
 
 #include "data/skeleton.h"
 #include "data/synth/kinematics.h"
@@ -130,7 +129,7 @@ void blend_arm(Channels& ch, int s, const std::function<V3(int)>& target, const 
 }
 
 // Waving with hand s over [a, d] (raise until b, lower from c).
-void add_wave(Channels& ch, Rng& r, int s, float a, float b, float c, float d, float freq, float amp) {
+void add_wave(Channels& ch, int s, float a, float b, float c, float d, float freq, float amp) {
   const float A = osc_amplitude(amp, freq);
   blend_arm(
       ch, s,
@@ -181,13 +180,15 @@ void locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float 
   const float go = r.range(2, 10);
   const float ramp = std::clamp(st.speed * 8.0f, 10.0f, 24.0f);
   const float period = 2.0f * kFps / st.cadence;
+  // Stopping needs room for both ramps and a few strides; short clips keep going instead.
+  if (stop && static_cast<float>(T) - go < 2 * ramp + 3.5f * period) stop = false;
   const float end = stop ? static_cast<float>(T) - r.range(1.3f, 1.8f) * period : static_cast<float>(T) + 100;
   const float v = st.speed / kFps;
   integrate_path(ch, profile(T, go, go + ramp, end - ramp, end, v), rel_dir,
                  profile(T, go, go + ramp, end - ramp, end, turn_rate / kFps));
   ch.plant_feet_at_rest();
   GaitOptions g;
-  g.start = go + 1, g.stop = end - 0.25f * period, g.period = period, g.duty = st.duty, g.lift = st.lift;
+  g.start = go + 1, g.stop = end - 2, g.period = period, g.duty = st.duty, g.lift = st.lift;
   g.first_side = r.integer(0, 1);
   g.heel_off = std::min(1.0f, 0.7f + 0.08f * st.speed);
   plan_gait(ch, g);
@@ -207,7 +208,7 @@ void add_overlay(Channels& ch, Gen& g) {
   const int kind = g.r.integer(0, 2);
   if (kind == 0) {
     const int s = g.r.integer(0, 1);
-    add_wave(ch, g.r, s, a, b, c, d, g.r.range(1.2f, 2.0f), g.r.range(0.06f, 0.12f));
+    add_wave(ch, s, a, b, c, d, g.r.range(1.2f, 2.0f), g.r.range(0.06f, 0.12f));
     g.lab.overlay = "wave", g.lab.overlay_side = side_name(s);
   } else if (kind == 1) {
     const int s = g.r.integer(0, 2);
@@ -230,7 +231,7 @@ void maybe_overlay(Channels& ch, Gen& g, float p) {
 
 Tensor fam_walk(Gen& g, int gait) {  // 0 walk, 1 jog, 2 run
   static const char* names[] = {"walk", "jog", "run"};
-  const float speed = gait == 0 ? g.r.range(0.8f, 1.6f) : gait == 1 ? g.r.range(2.0f, 2.8f) : g.r.range(3.2f, 4.4f);
+  const float speed = gait == 0 ? g.r.range(0.8f, 1.6f) : gait == 1 ? g.r.range(2.0f, 2.8f) : g.r.range(3.0f, 4.0f);
   LocoStyle st{speed, 0, 0, 0, 0, 0, 0};
   if (gait == 0) st = {speed, 1.55f + 0.3f * speed, 0.62f, 0.11f, 0.35f, 0.0f, 0.03f};
   if (gait == 1) st = {speed, 2.45f + 0.12f * speed, 0.38f, 0.15f, 0.4f, 0.7f, 0.10f};
@@ -258,7 +259,7 @@ Tensor fam_walk_backwards(Gen& g) {
   const float speed = g.r.range(0.5f, 1.1f);
   const int T = length(g.r, 3.0f, 9.0f);
   Channels ch(T);
-  locomotion(ch, g.r, {speed, 1.5f + 0.3f * speed, 0.64f, 0.09f, 0.25f, 0.0f, -0.02f}, kPi, 0.0f, g.r.chance(0.5f));
+  locomotion(ch, g.r, {speed, 1.5f + 0.3f * speed, 0.64f, 0.13f, 0.25f, 0.0f, -0.02f}, kPi, 0.0f, g.r.chance(0.5f));
   g.lab.family = "walk_backwards";
   g.num("speed_mps", speed);
   maybe_overlay(ch, g, 0.2f);
@@ -271,7 +272,7 @@ Tensor fam_side_step(Gen& g) {
   const int T = length(g.r, 2.5f, 8.0f);
   Channels ch(T);
   // Moving to the left (+X) is heading + pi/2.
-  locomotion(ch, g.r, {speed, 1.5f + 0.3f * speed, 0.6f, 0.08f, 0.0f, 0.0f, 0.0f}, s == 0 ? kPi / 2 : -kPi / 2, 0.0f,
+  locomotion(ch, g.r, {speed, 1.5f + 0.3f * speed, 0.6f, 0.13f, 0.0f, 0.0f, 0.0f}, s == 0 ? kPi / 2 : -kPi / 2, 0.0f,
              g.r.chance(0.6f));
   g.lab.family = "side_step";
   g.word("direction", side_name(s));
@@ -286,7 +287,7 @@ Tensor fam_walk_circle(Gen& g) {
   const int T = length(g.r, 5.0f, 9.8f);
   Channels ch(T);
   const float turn = (s == 0 ? 1.0f : -1.0f) * speed / radius;
-  locomotion(ch, g.r, {speed, 1.55f + 0.3f * speed, 0.62f, 0.1f, 0.3f, 0.0f, 0.02f}, 0.0f, turn, g.r.chance(0.3f));
+  locomotion(ch, g.r, {speed, 1.55f + 0.3f * speed, 0.62f, 0.12f, 0.3f, 0.0f, 0.02f}, 0.0f, turn, g.r.chance(0.3f));
   g.lab.family = "walk_circle";
   g.word("direction", s == 0 ? "left" : "right");  // counter-clockwise seen from above = turning left
   g.num("radius_m", radius);
@@ -336,8 +337,9 @@ Tensor fam_march(Gen& g) {
 
 // ---- jumps -------------------------------------------------------------------------------------
 
-// One jump starting at frame `t0` with flight height h and horizontal distance D; returns the frame
-// it ends (standing again). Writes root (y, and z along the heading 0 axis), feet and arms.
+// Jumps: a crouch, a push at constant acceleration up to the take-off speed sqrt(2 g h), a
+// ballistic flight, a landing that absorbs the same speed over `absorb` metres, and a recovery, so
+// the pelvis velocity is continuous throughout. Key frames of one jump:
 struct JumpPlan {
   float t0, t_takeoff, t_touch, t_end;
 };
@@ -593,7 +595,7 @@ Tensor fam_wave(Gen& g) {
   const int T = std::clamp(static_cast<int>(lead + 2 * rise + dur + g.r.range(4, 25)), 40, kMaxFrames);
   const float body_end = std::min(lead + rise + dur, static_cast<float>(T) - rise - 2);
   Channels ch(T);
-  add_wave(ch, g.r, s, lead, lead + rise, body_end, body_end + rise, freq, g.r.range(0.06f, 0.12f));
+  add_wave(ch, s, lead, lead + rise, body_end, body_end + rise, freq, g.r.range(0.06f, 0.12f));
   for (int t = 0; t < T; ++t) ch.head_yaw[t] = (s == 0 ? 0.15f : -0.15f) * envelope(t, lead, lead + rise, body_end, body_end + rise);
   g.lab.family = "wave";
   g.word("hand", side_name(s));
@@ -1020,7 +1022,7 @@ const std::vector<std::pair<std::string, PairFn>>& pair_table() {
   return table;
 }
 
-// Clip streams: single clips use stream index, pairs a separate range.
+// Random streams: clip i uses stream i, pair i stream kPairStream + i (2^32 counters each).
 constexpr uint64_t kPairStream = uint64_t{1} << 30;
 
 }  // namespace

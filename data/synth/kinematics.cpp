@@ -212,8 +212,10 @@ void apply_swings(Channels& ch, std::vector<Swing> swings) {
       const Swing* w = k < mine.size() ? mine[k] : nullptr;
       if (w && ft >= w->t0) {
         const float u = (ft - w->t0) / (w->t1 - w->t0);
-        // The toe leaves and lands nearly vertically: horizontal travel waits for clearance.
-        const float h = smootherstep((u - 0.05f) / 0.9f);
+        // The toe leaves and lands nearly vertically (horizontal travel waits for clearance, so a
+        // low toe never moves fast: no skating), on a cubic: its peak acceleration, 6 D / N² for a
+        // stride D over N frames, is the lowest of the usual smooth profiles.
+        const float h = smoothstep((u - 0.04f) / 0.92f);
         const float bump = std::sin(kPi * clamp01(u));
         V3 p = lerp(plant, w->to, h);
         p.y += w->lift * std::pow(bump, 0.7f);
@@ -240,7 +242,10 @@ void apply_swings(Channels& ch, std::vector<Swing> swings) {
 void plan_gait(Channels& ch, const GaitOptions& opt) {
   const float last = static_cast<float>(ch.T - 1);
   const float swing_len = (1.0f - opt.duty) * opt.period;
+  // Path value at fractional frame t; past the last frame the path continues at its final
+  // velocity, so the steps that end a clip land where the body is going, not behind it.
   auto at = [&](const std::vector<float>& v, float t) {
+    if (t > last && ch.T >= 2) return v[ch.T - 1] + (v[ch.T - 1] - v[ch.T - 2]) * (t - last);
     const float c = std::clamp(t, 0.0f, last);
     const int i = static_cast<int>(c);
     const int j = std::min(i + 1, ch.T - 1);

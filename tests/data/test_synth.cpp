@@ -139,9 +139,10 @@ TEST(Synth, EveryFamilyIsPhysicallyPlausible) {
       EXPECT_LT(skate, 0.05);
       skate_sum += skate, ++clips;
       // At 20 fps, 1 cm/frame² is 4 m/s². Calm motions stay under 8 cm/frame² (a hand swung from
-      // the side to overhead in 0.8 s peaks near there); impulsive ones under 30 cm/frame², below
-      // what a one-frame 15 cm jump (the kind of glitch this guards against) would give.
-      EXPECT_LT(max_acceleration(c.joints), kCalm.count(fam) ? 0.08 : 0.30);
+      // the side to overhead in 0.8 s peaks near 5); impulsive ones under 25 cm/frame² (a running
+      // foot covers a ~2.5 m stride in ~9 frames: at least 4 D / N² = 12), below what a one-frame
+      // 13 cm jump, the kind of glitch this guards against, would give.
+      EXPECT_LT(max_acceleration(c.joints), kCalm.count(fam) ? 0.08 : 0.25);
       double flex, sign;
       knee_range(c.joints, &flex, &sign);
       EXPECT_LE(flex, 150.0);
@@ -318,6 +319,40 @@ TEST(Synth, CorpusLayoutAndDeterminismAcrossThreads) {
   EXPECT_NEAR(mean.data()[3], 0.9f, 0.12f) << "mean root height";
   fs::remove_all(a);
   fs::remove_all(b);
+}
+
+TEST(Synth, InteractionsArePlausibleAndMeet) {
+  const auto& names = interaction_names();
+  for (size_t i = 0; i < 2 * names.size(); ++i) {
+    const SynthPair pair = generate_pair(3, static_cast<int64_t>(i));
+    SCOPED_TRACE(pair.label.family);
+    EXPECT_EQ(pair.label.family, names[i % names.size()]);
+    ASSERT_EQ(pair.joints[0].shape(), pair.joints[1].shape());
+    EXPECT_GE(pair.joints[0].size(0), 80);
+    EXPECT_LE(pair.joints[0].size(0), kMaxFrames);
+    double closest_hands = 1e9, closest_roots = 1e9;
+    P3 a{pair.joints[0]}, b{pair.joints[1]};
+    for (int t = 0; t < a.T(); ++t) {
+      closest_hands = std::min(closest_hands, double(norm(a.v(t, kRightWrist) - b.v(t, kRightWrist))));
+      V3 d = a.v(t, kPelvis) - b.v(t, kPelvis);
+      d.y = 0;
+      closest_roots = std::min(closest_roots, double(norm(d)));
+    }
+    for (const Tensor& j : pair.joints) {
+      EXPECT_LT(max_bone_deviation(j), 1e-3);
+      EXPECT_GE(min_foot_height(j), -0.01);
+      EXPECT_LT(skating_ratio(j), 0.05);
+      EXPECT_LT(max_acceleration(j), 0.25);
+    }
+    // The interactions do what they say: hands meet, bodies come close, nobody walks through.
+    if (pair.label.family == "shake_hands" || pair.label.family == "high_five") {
+      EXPECT_LT(closest_hands, 0.08);
+    }
+    if (pair.label.family == "hug") {
+      EXPECT_LT(closest_roots, 0.5);
+    }
+    EXPECT_GT(closest_roots, 0.3);
+  }
 }
 
 TEST(Synth, TwoPersonLayoutAndCanonRoundTrip) {
