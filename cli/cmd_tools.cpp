@@ -1,0 +1,84 @@
+// Subcommands that inspect or convert: info, denoise (the parity harness), export.
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <string>
+
+#include "cli/commands.h"
+#include "data/export_bvh.h"
+#include "data/export_html.h"
+#include "data/export_npy.h"
+#include "data/motion_file.h"
+#include "infer/denoise_file.h"
+#include "tensor/parallel.h"
+#include "tensor/simd.h"
+
+namespace pm::cli {
+
+namespace {
+std::string cpu_model() {
+  std::ifstream in("/proc/cpuinfo");
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+  return "unknown";
+}
+}  // namespace
+
+void add_info(CLI::App& app) {
+  auto* cmd = app.add_subcommand("info", "Print the build: CPU, threads and SIMD target");
+  cmd->callback([] {
+    std::printf("priormdm %s\n", PRIORMDM_VERSION);
+    std::printf("cpu:          %s\n", cpu_model().c_str());
+    std::printf("threads:      %d\n", num_threads());
+    std::printf("simd:         %s, %lld floats per vector\n", xsimd::default_arch::name(),
+                static_cast<long long>(simd::kWidth));
+  });
+}
+
+void add_denoise(CLI::App& app) {
+  struct Opts {
+    std::string ckpt, in, out;
+  };
+  auto o = std::make_shared<Opts>();
+  auto* cmd = app.add_subcommand("denoise", "Run the denoiser once (eval mode) and write its x0 prediction: "
+                                            "the parity harness for converted checkpoints");
+  cmd->add_option("--checkpoint", o->ckpt, "Model checkpoint (.h5)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--input", o->in, "IN.h5 with x_t [B,T,F], t int64 [B], text_embedding [B,clip_dim], "
+                                    "optional uncond uint8 [B]")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--output", o->out, "OUT.h5 to write x0 [B,T,F] into")->required();
+  cmd->callback([o] {
+    infer::denoise_file(o->ckpt, o->in, o->out);
+    std::printf("wrote %s\n", o->out.c_str());
+  });
+}
+
+void add_export(CLI::App& app) {
+  struct Opts {
+    std::string in, bvh, npy, html;
+  };
+  auto o = std::make_shared<Opts>();
+  auto* cmd = app.add_subcommand("export", "Convert a motion file (HDF5) to BVH, NPY or a self-contained HTML viewer");
+  cmd->add_option("input", o->in, "Motion file written by a sampler (.h5)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--bvh", o->bvh, "BVH path; one file per sample and person (name_s00[_p0].bvh)");
+  cmd->add_option("--npy", o->npy, "NPY path: joints [S, T, 22, 3] (or [S, P, T, 22, 3])");
+  cmd->add_option("--html", o->html, "HTML viewer path (plays in any browser, no network)");
+  cmd->callback([o] {
+    if (o->bvh.empty() && o->npy.empty() && o->html.empty())
+      throw Error("export: nothing to do; give at least one of --bvh, --npy, --html");
+    const data::MotionFile mf = data::read_motion_file(o->in);
+    if (!o->bvh.empty())
+      for (const auto& f : data::export_bvh(mf, o->bvh)) std::printf("wrote %s\n", f.c_str());
+    if (!o->npy.empty()) {
+      data::export_npy(mf, o->npy);
+      std::printf("wrote %s\n", o->npy.c_str());
+    }
+    if (!o->html.empty()) {
+      data::write_html(o->html, mf);
+      std::printf("wrote %s\n", o->html.c_str());
+    }
+  });
+}
+
+}  // namespace pm::cli

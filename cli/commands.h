@@ -1,0 +1,14 @@
+// The priormdm subcommands. Each add_* registers one subcommand on the app with its options and a
+// callback that validates them and calls the library; main() only parses and reports errors.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace pm::cli {
+
+void add_info(CLI::App& app);
+void add_denoise(CLI::App& app);
+void add_export(CLI::App& app);
+void add_dataset(CLI::App& app);
+
+}  // namespace pm::cli
