@@ -133,8 +133,10 @@ class HeaderParser {
     if (peek() < '0' || peek() > '9') fail("expected a non-negative integer in 'shape', got ", quote_here());
     int64_t v = 0;
     while (peek() >= '0' && peek() <= '9' && !at_end()) {
-      v = v * 10 + (s_[pos_++] - '0');
-      if (v > kLimit) fail("dimension in 'shape' is too large");
+      const int digit = s_[pos_++] - '0';
+      // Checked before the product: v·10 itself must not overflow (found by fuzz_npy).
+      if (v > (kLimit - digit) / 10) fail("dimension in 'shape' is too large (more than 2^62)");
+      v = v * 10 + digit;
     }
     if (peek() == 'L' && !at_end()) ++pos_;  // Python 2 long literal, as old NumPy wrote
     return v;
@@ -251,23 +253,24 @@ NpyArray parse_npy(const uint8_t* data, size_t size, const std::string& name) {
   a.type = h.type;
   a.shape = Shape(h.shape);
   const size_t item = npy_itemsize(a.type);
-  // numel * itemsize without overflow: every dim is at most 2^62, so check before each product.
-  uint64_t numel = 1;
-  bool too_big = false;
+  // numel · itemsize without overflow. The non-zero dims alone must fit as well: Shape::numel()
+  // multiplies in order, so (2^40, 2^40, 0) would overflow there before reaching the 0.
+  uint64_t nonzero = 1;
+  bool has_zero = false;
   for (int64_t d : h.shape) {
     if (d == 0) {
-      numel = 0;
-      too_big = false;
-      break;
+      has_zero = true;
+      continue;
     }
-    if (!too_big && numel > std::numeric_limits<uint64_t>::max() / item / static_cast<uint64_t>(d)) too_big = true;
-    if (!too_big) numel *= static_cast<uint64_t>(d);
+    PM_CHECK(nonzero <= static_cast<uint64_t>(std::numeric_limits<int64_t>::max()) / item / static_cast<uint64_t>(d),
+             name, ": npy shape ", format_shape(a.shape), " of ", npy_descr(a.type), " is too large (more than 2^63 bytes)");
+    nonzero *= static_cast<uint64_t>(d);
   }
+  const uint64_t expected = has_zero ? 0 : nonzero * item;
   const size_t body = size - header_begin - header_len;
-  PM_CHECK(!too_big && numel * item == body, name, ": npy data size mismatch (expected ",
-           too_big ? std::string("more than 2^64") : std::to_string(numel * item), " bytes for shape ",
+  PM_CHECK(expected == body, name, ": npy data size mismatch (expected ", expected, " bytes for shape ",
            format_shape(a.shape), " of ", npy_descr(a.type), ", got ", body, ")",
-           !too_big && numel * item > body ? "; the file is truncated" : "");
+           expected > body ? "; the file is truncated" : "");
   a.bytes.assign(data + header_begin + header_len, data + size);
   return a;
 }

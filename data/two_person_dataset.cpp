@@ -1,0 +1,283 @@
+// Two-person reader and canon frame (see two_person_dataset.h). Both persons of a sequence are
+// cropped with the same offset and length, so their frames stay in step; only which file is the
+// "current" person is drawn per item.
+#include "data/two_person_dataset.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <string_view>
+
+#include "data/humanml_dataset.h"
+#include "data/npy.h"
+#include "data/skeleton.h"
+#include "tensor/check.h"
+
+namespace pm::data {
+
+namespace fs = std::filesystem;
+
+// ---------------------------------------------------------------------------------------------
+// Canon frame.
+
+namespace {
+
+using Vec3 = std::array<float, 3>;
+
+// torch.nn.functional.normalize: x / max(‖x‖, 1e-12).
+Vec3 normalized(const Vec3& v) {
+  const float n = std::max(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 1e-12f);
+  return {v[0] / n, v[1] / n, v[2] / n};
+}
+
+Vec3 cross(const Vec3& a, const Vec3& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+
+}  // namespace
+
+std::array<float, 9> rotation_6d_to_matrix(const std::array<float, 6>& d6) {
+  const Vec3 a1 = {d6[0], d6[1], d6[2]}, a2 = {d6[3], d6[4], d6[5]};
+  const Vec3 b1 = normalized(a1);
+  const float dot = b1[0] * a2[0] + b1[1] * a2[1] + b1[2] * a2[2];
+  const Vec3 b2 = normalized({a2[0] - dot * b1[0], a2[1] - dot * b1[1], a2[2] - dot * b1[2]});
+  const Vec3 b3 = cross(b1, b2);
+  return {b1[0], b1[1], b1[2], b2[0], b2[1], b2[2], b3[0], b3[1], b3[2]};
+}
+
+Tensor encode_canon(const Tensor& canon9) {
+  PM_CHECK(canon9.numel() == 9, "encode_canon: expected a canon vector of 9 values (6D rotation + translation), got shape ",
+           canon9.shape());
+  Tensor frame = Tensor::zeros(Shape{kFeatures});
+  const float* c = canon9.data();
+  const int picks[kCanonValues] = {0, 2, 6, 8};
+  for (int k = 0; k < kCanonValues; ++k) frame.data()[k] = c[picks[k]] / kCanonScale;
+  return frame;
+}
+
+std::array<float, 9> decode_canon_vector(const Tensor& frame) {
+  PM_CHECK(frame.numel() >= kCanonValues, "decode_canon: expected a canon frame of at least ", kCanonValues,
+           " values, got shape ", frame.shape());
+  const float* c = frame.data();
+  return {c[0] * kCanonScale, 0.0f, c[1] * kCanonScale, 0.0f, 1.0f, 0.0f, c[2] * kCanonScale, 0.0f, c[3] * kCanonScale};
+}
+
+CanonPose decode_canon(const Tensor& frame) {
+  const std::array<float, 9> v = decode_canon_vector(frame);
+  return {rotation_6d_to_matrix({v[0], v[1], v[2], v[3], v[4], v[5]}), {v[6], v[7], v[8]}};
+}
+
+Tensor place_person1(const Tensor& p1_joints, const Tensor& canon0, const Tensor& canon1) {
+  PM_CHECK(p1_joints.ndim() >= 1 && p1_joints.size(-1) == 3, "place_person1: expected joints of shape (T, J, 3), got ",
+           p1_joints.shape());
+  const CanonPose a = decode_canon(canon0), b = decode_canon(canon1);
+  // M = R0 · R1ᵀ, so M[i][j] = Σ_k R0[i][k] · R1[j][k].
+  float M[9];
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) {
+      float s = 0.0f;
+      for (int k = 0; k < 3; ++k) s += a.rotation[3 * i + k] * b.rotation[3 * j + k];
+      M[3 * i + j] = s;
+    }
+  const float d[3] = {b.translation[0] - a.translation[0], b.translation[1] - a.translation[1],
+                      b.translation[2] - a.translation[2]};
+  Tensor out = Tensor::empty(p1_joints.shape());
+  const float* p = p1_joints.data();
+  float* q = out.data();
+  for (int64_t n = 0; n < p1_joints.numel() / 3; ++n, p += 3, q += 3)
+    for (int i = 0; i < 3; ++i) q[i] = M[3 * i] * p[0] + M[3 * i + 1] * p[1] + M[3 * i + 2] * p[2] + d[i];
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The dataset.
+
+namespace {
+
+bool ends_with(std::string_view s, std::string_view suffix) {
+  return s.size() >= suffix.size() && s.substr(s.size() - suffix.size()) == suffix;
+}
+
+Tensor read_features(const fs::path& path) {
+  PM_CHECK(fs::is_regular_file(path), path.string(), ": missing feature file");
+  Tensor m = read_npy_tensor(path.string());
+  PM_CHECK(m.ndim() == 2 && m.size(1) == kFeatures, path.string(), ": expected features of shape (T, ", kFeatures,
+           "), got ", m.shape());
+  return m;
+}
+
+Tensor read_canon(const fs::path& path) {
+  PM_CHECK(fs::is_regular_file(path), path.string(), ": missing canon file");
+  const Tensor c = read_npy_tensor(path.string());
+  PM_CHECK(c.numel() == 9, path.string(), ": expected a canon vector of 9 values (6D rotation + translation), got shape ",
+           c.shape());
+  for (float v : c.to_vector()) PM_CHECK(std::isfinite(v), path.string(), ": canon value is not finite (", v, ")");
+  return encode_canon(c);
+}
+
+// Plain caption lines; a line in the HumanML3D `caption#tokens#...` form contributes its caption.
+std::vector<std::string> read_captions(const fs::path& path) {
+  std::vector<std::string> out;
+  const std::string text = read_text_file(path.string());
+  size_t begin = 0;
+  while (begin <= text.size()) {
+    size_t end = text.find('\n', begin);
+    if (end == std::string::npos) end = text.size();
+    std::string_view line = std::string_view(text).substr(begin, end - begin);
+    line = line.substr(0, line.find('#'));
+    const size_t b = line.find_first_not_of(" \t\r\v\f");
+    if (b != std::string_view::npos) out.emplace_back(line.substr(b, line.find_last_not_of(" \t\r\v\f") - b + 1));
+    begin = end + 1;
+  }
+  return out;
+}
+
+}  // namespace
+
+TwoPersonDataset::TwoPersonDataset(const std::string& root, const std::vector<std::string>& splits,
+                                   const TwoPersonOptions& opt)
+    : opt_(opt) {
+  PM_CHECK(!splits.empty(), "TwoPersonDataset: expected at least one split, got none");
+  PM_CHECK(opt.replicas >= 1 && opt.unit_length >= 1 && opt.prefix_frames >= 1 && opt.min_text_frames >= 1 &&
+               opt.captions >= 0,
+           "TwoPersonDataset: expected replicas, unit_length, prefix_frames, min_text_frames >= 1 and captions >= 0");
+  PM_CHECK(opt.unit_length <= opt.min_text_frames && opt.min_text_frames <= opt.max_motion_length,
+           "TwoPersonDataset: expected unit_length <= min_text_frames <= max_motion_length, got ", opt.unit_length, ", ",
+           opt.min_text_frames, ", ", opt.max_motion_length);
+  const fs::path base(root);
+  mean_ = read_stat(opt.mean_path.empty() ? (base / "Mean.npy").string() : opt.mean_path, false);
+  std_ = read_stat(opt.std_path.empty() ? (base / "Std.npy").string() : opt.std_path, true);
+  const int64_t min_frames = opt.mode == TwoPersonMode::prefix ? opt.prefix_frames : opt.min_text_frames;
+
+  for (const std::string& split : splits) {
+    PM_CHECK(split == "train" || split == "validation" || split == "test",
+             "TwoPersonDataset: expected split train, validation or test, got '", split, "'");
+    const fs::path motion_dir = base / "new_joint_vecs" / split;
+    PM_CHECK(fs::is_directory(motion_dir), motion_dir.string(), ": missing split folder (expected <seq>_p0.npy and _p1.npy files)");
+    // Directory order is unspecified: sort so the dataset (and every seeded draw over it) is stable.
+    std::vector<std::string> names;
+    for (const auto& entry : fs::directory_iterator(motion_dir)) {
+      const std::string file = entry.path().filename().string();
+      if (ends_with(file, "_p0.npy")) names.push_back(file.substr(0, file.size() - 4));
+      else if (opt.mirrored && ends_with(file, "_p0_M.npy")) names.push_back(file.substr(0, file.size() - 4));
+    }
+    std::sort(names.begin(), names.end());
+    PM_CHECK(!names.empty(), motion_dir.string(), ": no <seq>_p0.npy files in the split folder");
+
+    for (const std::string& p0 : names) {
+      const bool mirror = ends_with(p0, "_M");
+      const std::string seq = p0.substr(0, p0.size() - (mirror ? 5 : 3));  // strip "_p0" or "_p0_M"
+      const std::string p1 = seq + (mirror ? "_p1_M" : "_p1");
+      Sequence s;
+      s.name = mirror ? seq + "_M" : seq;
+      s.motion[0] = read_features(motion_dir / (p0 + ".npy"));
+      s.motion[1] = read_features(motion_dir / (p1 + ".npy"));
+      PM_CHECK(s.motion[0].size(0) == s.motion[1].size(0), (motion_dir / (p1 + ".npy")).string(), ": expected ",
+               s.motion[0].size(0), " frames like ", p0, ".npy (both persons have the same length), got ",
+               s.motion[1].size(0));
+      s.canon[0] = read_canon(base / "canon_data" / split / (p0 + ".npy"));
+      s.canon[1] = read_canon(base / "canon_data" / split / (p1 + ".npy"));
+
+      const fs::path text_path = base / "text" / split / (seq + "_p0.txt");  // mirrors share it
+      if (split == "test" && !fs::exists(text_path)) {
+        // The test split is unannotated.
+      } else {
+        PM_CHECK(fs::is_regular_file(text_path), text_path.string(), ": missing caption file (expected ", opt.captions,
+                 " captions for ", split, ")");
+        s.captions = read_captions(text_path);
+        PM_CHECK(split == "test" || static_cast<int64_t>(s.captions.size()) == opt.captions, text_path.string(),
+                 ": expected exactly ", opt.captions, " captions, got ", s.captions.size());
+      }
+      PM_CHECK(opt.mode != TwoPersonMode::text || !s.captions.empty(), text_path.string(),
+               ": text mode needs captions, but the sequence has none");
+      if (s.motion[0].size(0) < min_frames) {
+        ++skipped_;
+        continue;
+      }
+      for (Tensor& m : s.motion) normalize_frames(m, mean_, std_);
+      seqs_.push_back(std::move(s));
+    }
+  }
+  PM_CHECK(!seqs_.empty(), root, ": no two-person sequence of at least ", min_frames, " frames (", skipped_, " shorter ones skipped)");
+}
+
+const TwoPersonDataset::Sequence& TwoPersonDataset::sequence(int64_t seq) const {
+  PM_CHECK(seq >= 0 && seq < num_sequences(), "TwoPersonDataset: expected a sequence in [0, ", num_sequences(), "), got ", seq);
+  return seqs_[static_cast<size_t>(seq)];
+}
+
+const std::string& TwoPersonDataset::sequence_name(int64_t seq) const { return sequence(seq).name; }
+int64_t TwoPersonDataset::sequence_length(int64_t seq) const { return sequence(seq).motion[0].size(0); }
+const std::vector<std::string>& TwoPersonDataset::captions(int64_t seq) const { return sequence(seq).captions; }
+
+std::vector<int64_t> TwoPersonDataset::epoch_order(uint64_t seed, int64_t epoch) const {
+  return shuffled_indices(size(), seed, epoch);
+}
+
+TwoPersonDataset::Item TwoPersonDataset::get(int64_t index, Generator& rng) const {
+  PM_CHECK(index >= 0 && index < size(), "TwoPersonDataset: expected an index in [0, ", size(), "), got ", index);
+  const Sequence& s = seqs_[static_cast<size_t>(index % num_sequences())];
+  const int64_t T = s.motion[0].size(0);
+  const int cur = static_cast<int>(uniform_below(rng, 2));
+
+  int64_t frames = opt_.prefix_frames, padded = opt_.prefix_frames;
+  if (opt_.mode == TwoPersonMode::text) {
+    const int64_t hi = std::min(opt_.max_motion_length, T);
+    frames = opt_.min_text_frames + static_cast<int64_t>(uniform_below(rng, static_cast<uint64_t>(hi - opt_.min_text_frames + 1)));
+    frames = frames / opt_.unit_length * opt_.unit_length;
+    padded = opt_.max_motion_length;
+  }
+  const auto offset = static_cast<int64_t>(uniform_below(rng, static_cast<uint64_t>(T - frames + 1)));
+
+  Item item;
+  item.person_id = cur;
+  item.length = 1 + frames;
+  item.name = s.name;
+  if (!s.captions.empty()) item.caption = s.captions[uniform_below(rng, s.captions.size())];
+  Tensor* out[2] = {&item.motion, &item.other_motion};
+  for (int k = 0; k < 2; ++k) {
+    const int person = k == 0 ? cur : 1 - cur;
+    *out[k] = Tensor::zeros(Shape{1 + padded, kFeatures});  // (1 + T, F)
+    float* dst = out[k]->data();
+    std::memcpy(dst, s.canon[person].data(), kFeatures * sizeof(float));
+    std::memcpy(dst + kFeatures, s.motion[person].data() + offset * kFeatures,
+                static_cast<size_t>(frames * kFeatures) * sizeof(float));
+  }
+  return item;
+}
+
+TwoPersonDataset::Batch TwoPersonDataset::sample_batch(std::span<const int64_t> indices, Generator& rng) const {
+  std::vector<Item> items;
+  items.reserve(indices.size());
+  for (int64_t i : indices) items.push_back(get(i, rng));
+  return collate(items);
+}
+
+TwoPersonDataset::Batch collate(const std::vector<TwoPersonDataset::Item>& items) {
+  PM_CHECK(!items.empty(), "collate: expected at least one item, got none");
+  const int64_t B = static_cast<int64_t>(items.size());
+  const Shape shape = items[0].motion.shape();
+  PM_CHECK(shape.ndim() == 2, "collate: expected items of shape (1 + T, F), got ", shape);
+  const int64_t T = shape[0], F = shape[1];
+  TwoPersonDataset::Batch batch;
+  batch.motion = Tensor::empty(Shape{B, T, F});        // (B, 1 + T, F)
+  batch.other_motion = Tensor::empty(Shape{B, T, F});  // (B, 1 + T, F)
+  batch.mask = Tensor::zeros(Shape{B, T});             // (B, 1 + T)
+  for (int64_t b = 0; b < B; ++b) {
+    const TwoPersonDataset::Item& it = items[static_cast<size_t>(b)];
+    PM_CHECK(it.motion.shape() == shape && it.other_motion.shape() == shape, "collate: expected every item of shape ",
+             shape, ", got ", it.motion.shape(), " and ", it.other_motion.shape(), " for item ", b, " (", it.name, ")");
+    PM_CHECK(it.length >= 0 && it.length <= T, "collate: expected a length in [0, ", T, "], got ", it.length, " for item ", b);
+    std::memcpy(batch.motion.data() + b * T * F, it.motion.data(), static_cast<size_t>(T * F) * sizeof(float));
+    std::memcpy(batch.other_motion.data() + b * T * F, it.other_motion.data(), static_cast<size_t>(T * F) * sizeof(float));
+    std::fill(batch.mask.data() + b * T, batch.mask.data() + b * T + it.length, 1.0f);
+    batch.lengths.push_back(it.length);
+    batch.person_ids.push_back(it.person_id);
+    batch.texts.push_back(it.caption);
+    batch.names.push_back(it.name);
+  }
+  return batch;
+}
+
+}  // namespace pm::data

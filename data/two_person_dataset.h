@@ -1,0 +1,135 @@
+// The two-person reader for 3DPW converted to the HumanML3D format (spec §5.3, §5.5; the
+// original's PW3D_Text2MotionDatasetV2), and the "canon" frame that carries each person's initial
+// pose: its encoding from the 9-vector, its decoding to a rotation and translation, and the
+// placement of person 1 relative to person 0 that the original applies after recover_from_ric.
+// Not here: recover_from_ric itself (motion_repr.h) and the evaluation metrics.
+//
+// Dimension letters: B batch, T frames, F features (263), J joints (22).
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "tensor/random.h"
+#include "tensor/tensor.h"
+
+namespace pm::data {
+
+// ---------------------------------------------------------------------------------------------
+// The canon frame. A person's canon 9-vector holds a 6D rotation (entries 0–5) and a translation
+// (6–8). The frame keeps entries [0, 2, 6, 8] divided by 10, zero-padded to F, and is prepended to
+// the motion as frame 0 without mean/std normalisation.
+
+constexpr int kCanonValues = 4;    // entries of the canon frame that carry data
+constexpr float kCanonScale = 10;  // the frame stores the 9-vector's entries divided by this
+
+// pytorch3d's rotation_6d_to_matrix: Gram–Schmidt on the two 3-vectors, the results as the
+// matrix's rows (b1; b2; b1 × b2). Row-major 3×3. Degenerate inputs give zero rows, not NaN, as
+// torch's normalize (eps 1e-12) does.
+std::array<float, 9> rotation_6d_to_matrix(const std::array<float, 6>& d6);
+
+struct CanonPose {
+  std::array<float, 9> rotation;     // row-major R
+  std::array<float, 3> translation;  // t = (c2, 0, c3)
+};
+
+// (9) canon vector -> (F) canon frame.
+Tensor encode_canon(const Tensor& canon9);
+// A canon frame with values c0..c3 first (an (F) frame or a model's prediction) -> the 9-vector the
+// original rebuilds, [10·c0, 0, 10·c1, 0, 1, 0, 10·c2, 0, 10·c3].
+std::array<float, 9> decode_canon_vector(const Tensor& frame);
+// The same frame as a rotation (rotation_6d_to_matrix of the first 6) and translation.
+CanonPose decode_canon(const Tensor& frame);
+
+// Places person 1 relative to person 0: p1 <- (R0 · R1ᵀ) · p1 + (t1 − t0) for every joint of
+// p1_joints (T, J, 3), with R and t decoded from the two canon frames. Returns a new (T, J, 3).
+// (Spec §10 item 5: the convention is the original code's; some ground-truth pairs come out
+// back to back with it.)
+Tensor place_person1(const Tensor& p1_joints, const Tensor& canon0, const Tensor& canon1);
+
+// ---------------------------------------------------------------------------------------------
+// The dataset.
+
+enum class TwoPersonMode {
+  prefix,  // a random crop of exactly prefix_frames frames, no padding: 1 + 80 frames
+  text,    // length uniform in [min_text_frames, min(max_motion_length, T)], a multiple of
+           // unit_length, zero-padded: 1 + 196 frames; a random one of the captions
+};
+
+struct TwoPersonOptions {
+  TwoPersonMode mode = TwoPersonMode::prefix;
+  int64_t replicas = 1000;  // each sequence appears this many times per epoch
+  int64_t prefix_frames = 80;
+  int64_t min_text_frames = 80;
+  int64_t max_motion_length = 196;
+  int64_t unit_length = 4;
+  int64_t captions = 5;  // required per sequence in train and validation
+  bool mirrored = true;  // also load <seq>_p0_M / _p1_M where present (they share <seq>_p0.txt)
+  std::string mean_path;  // empty: <root>/Mean.npy (the HumanML3D statistics)
+  std::string std_path;   // empty: <root>/Std.npy
+};
+
+class TwoPersonDataset {
+ public:
+  struct Item {
+    Tensor motion;        // (1 + T, F): the current person, canon frame first, then normalised frames
+    Tensor other_motion;  // (1 + T, F): the other person, same frames
+    int64_t length = 0;   // 1 + frames (the canon frame counts), as pw3d_collate's lengths
+    int person_id = 0;    // which file (p0 or p1) is the current person
+    std::string caption;  // empty where the sequence has none (the test split)
+    std::string name;     // the sequence, e.g. "downtown_walking_00" or "..._M"
+  };
+  struct Batch {
+    Tensor motion;        // (B, 1 + T, F)
+    Tensor other_motion;  // (B, 1 + T, F)
+    Tensor mask;          // (B, 1 + T): 1 for frames < length
+    std::vector<int64_t> lengths;
+    std::vector<int> person_ids;
+    std::vector<std::string> texts;
+    std::vector<std::string> names;
+  };
+
+  // Loads new_joint_vecs/<split>/<seq>_p{0,1}[_M].npy, canon_data/<split>/<same>.npy and
+  // text/<split>/<seq>_p0.txt for each split ("train", "validation", "test"). Errors name the
+  // file: a missing split folder or partner file, a bad shape, unequal person lengths, a canon
+  // file without 9 values, a caption count other than `captions` (train and validation).
+  // Sequences shorter than the mode's minimum cannot be sampled and are skipped (skipped()).
+  TwoPersonDataset(const std::string& root, const std::vector<std::string>& splits, const TwoPersonOptions& opt = {});
+
+  int64_t num_sequences() const { return static_cast<int64_t>(seqs_.size()); }
+  int64_t size() const { return num_sequences() * opt_.replicas; }
+  int64_t skipped() const { return skipped_; }
+  const TwoPersonOptions& options() const { return opt_; }
+  const std::string& sequence_name(int64_t seq) const;
+  int64_t sequence_length(int64_t seq) const;
+  const std::vector<std::string>& captions(int64_t seq) const;
+  const Tensor& mean() const { return mean_; }
+  const Tensor& std_dev() const { return std_; }
+
+  // Item `index` is sequence index % num_sequences(). Draws: the current person, then the crop
+  // (and for text mode the length), then the caption.
+  Item get(int64_t index, Generator& rng) const;
+  Batch sample_batch(std::span<const int64_t> indices, Generator& rng) const;
+  std::vector<int64_t> epoch_order(uint64_t seed, int64_t epoch) const;
+
+ private:
+  struct Sequence {
+    std::string name;
+    Tensor motion[2];  // (T, F) each, normalised
+    Tensor canon[2];   // (F) each, the encoded canon frames
+    std::vector<std::string> captions;
+  };
+  const Sequence& sequence(int64_t seq) const;
+
+  TwoPersonOptions opt_;
+  Tensor mean_, std_;
+  std::vector<Sequence> seqs_;
+  int64_t skipped_ = 0;
+};
+
+TwoPersonDataset::Batch collate(const std::vector<TwoPersonDataset::Item>& items);
+
+}  // namespace pm::data

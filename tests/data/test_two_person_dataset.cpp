@@ -1,0 +1,331 @@
+// The two-person reader and the canon frame: rotation_6d_to_matrix, canon encode/decode, the
+// placement of person 1, item sampling in prefix and text mode, and the caption-count rule.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "data/npy.h"
+#include "data/synth/corpus.h"
+#include "data/skeleton.h"
+#include "data/two_person_dataset.h"
+#include "support/expect.h"
+
+namespace pm::data {
+namespace {
+
+namespace fs = std::filesystem;
+using pm::testing::expect_error;
+
+constexpr int64_t F = kFeatures;
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    std::string tmpl = (fs::temp_directory_path() / "pm_2p_XXXXXX").string();
+    PM_CHECK(mkdtemp(tmpl.data()) != nullptr, "mkdtemp failed for ", tmpl);
+    path = tmpl;
+  }
+  ~TempDir() { fs::remove_all(path); }
+};
+
+void write_text(const fs::path& p, const std::string& s) {
+  fs::create_directories(p.parent_path());
+  std::ofstream(p, std::ios::binary) << s;
+}
+
+// Person p's raw value at frame t, feature f; with mean 0 and std 1 it survives normalisation.
+float raw_value(int p, int64_t t, int64_t f) { return static_cast<float>(p * 100000 + t * 100 + f % 100); }
+
+std::vector<float> canon9(int p, int seq) {
+  const float a = 0.3f * static_cast<float>(p + 1) + 0.1f * static_cast<float>(seq);
+  return {std::cos(a), 0.0f, std::sin(a), 0.0f, 1.0f, 0.0f, 1.5f * static_cast<float>(p) - 0.5f, 0.0f, 2.0f + static_cast<float>(seq)};
+}
+
+void write_sequence(const fs::path& root, const std::string& split, const std::string& seq, int64_t T, int ncaptions,
+                    int seq_id, bool mirror = false) {
+  for (int p = 0; p < 2; ++p) {
+    const std::string name = seq + "_p" + std::to_string(p) + (mirror ? "_M" : "");
+    Tensor m = Tensor::empty(Shape{T, F});
+    for (int64_t t = 0; t < T; ++t)
+      for (int64_t f = 0; f < F; ++f) m.data()[t * F + f] = raw_value(p, t, f);
+    fs::create_directories(root / "new_joint_vecs" / split);
+    fs::create_directories(root / "canon_data" / split);
+    write_npy((root / "new_joint_vecs" / split / (name + ".npy")).string(), m);
+    write_npy((root / "canon_data" / split / (name + ".npy")).string(), Tensor::from_vector(Shape{9}, canon9(p, seq_id)));
+  }
+  if (ncaptions >= 0) {
+    std::string text;
+    for (int k = 0; k < ncaptions; ++k) text += seq + " caption " + std::to_string(k) + "\n";
+    write_text(root / "text" / split / (seq + "_p0.txt"), text);
+  }
+}
+
+void write_stats(const fs::path& root) {
+  write_npy((root / "Mean.npy").string(), Tensor::zeros(Shape{F}));
+  write_npy((root / "Std.npy").string(), Tensor::ones(Shape{F}));
+}
+
+// train: courtyard (150 frames, 5 captions, plus its mirror), street (100 frames), short (60 frames,
+// skipped); validation: office (120); test: lab (90, no captions).
+void write_dataset(const fs::path& root) {
+  write_stats(root);
+  write_sequence(root, "train", "courtyard", 150, 5, 0);
+  write_sequence(root, "train", "courtyard", 150, -1, 1, /*mirror=*/true);
+  write_sequence(root, "train", "street", 100, 5, 2);
+  write_sequence(root, "train", "short", 60, 5, 3);
+  write_sequence(root, "validation", "office", 120, 5, 4);
+  write_sequence(root, "test", "lab", 90, -1, 5);
+}
+
+TEST(Canon, Rotation6dIsOrthonormalAndMatchesHandComputation) {
+  // a1 = (3, 0, 4), a2 = (1, 2, 0): b1 = (0.6, 0, 0.8); b2 = a2 − 0.6·b1 = (0.64, 2, −0.48) / √4.64;
+  // b3 = b1 × b2.
+  const std::array<float, 9> R = rotation_6d_to_matrix({3, 0, 4, 1, 2, 0});
+  const float n = std::sqrt(4.64f);
+  const float b2[3] = {0.64f / n, 2.0f / n, -0.48f / n};
+  const float expected[9] = {0.6f, 0.0f, 0.8f, b2[0], b2[1], b2[2],
+                             0.0f * b2[2] - 0.8f * b2[1], 0.8f * b2[0] - 0.6f * b2[2], 0.6f * b2[1] - 0.0f * b2[0]};
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(R[i], expected[i], 1e-6f) << i;
+
+  Generator g(4);
+  for (int trial = 0; trial < 50; ++trial) {
+    std::array<float, 6> d6;
+    g.normal(d6.data(), 6);
+    const std::array<float, 9> M = rotation_6d_to_matrix(d6);
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) {
+        float dot = 0;
+        for (int k = 0; k < 3; ++k) dot += M[3 * i + k] * M[3 * j + k];
+        EXPECT_NEAR(dot, i == j ? 1.0f : 0.0f, 1e-5f);
+      }
+    const float det = M[0] * (M[4] * M[8] - M[5] * M[7]) - M[1] * (M[3] * M[8] - M[5] * M[6]) +
+                      M[2] * (M[3] * M[7] - M[4] * M[6]);
+    EXPECT_NEAR(det, 1.0f, 1e-5f);
+  }
+  // A zero input gives zeros, as torch's normalize does, not NaN.
+  for (float v : rotation_6d_to_matrix({0, 0, 0, 0, 0, 0})) EXPECT_EQ(v, 0.0f);
+}
+
+TEST(Canon, EncodeDecodeRoundTrip) {
+  const std::vector<float> c = {0.8f, 0.0f, 0.6f, 0.0f, 1.0f, 0.0f, 1.25f, 0.0f, -3.5f};
+  const Tensor frame = encode_canon(Tensor::from_vector(Shape{9}, c));
+  ASSERT_EQ(frame.shape(), (Shape{F}));
+  EXPECT_FLOAT_EQ(frame.data()[0], 0.08f);
+  EXPECT_FLOAT_EQ(frame.data()[1], 0.06f);
+  EXPECT_FLOAT_EQ(frame.data()[2], 0.125f);
+  EXPECT_FLOAT_EQ(frame.data()[3], -0.35f);
+  for (int64_t f = 4; f < F; ++f) ASSERT_EQ(frame.data()[f], 0.0f);
+  const std::array<float, 9> v = decode_canon_vector(frame);
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(v[i], c[i], 1e-6f) << i;
+  const CanonPose pose = decode_canon(frame);
+  // Rows of a rotation about +y: [c 0 s; 0 1 0; −s 0 c].
+  const float R[9] = {0.8f, 0, 0.6f, 0, 1, 0, -0.6f, 0, 0.8f};
+  for (int i = 0; i < 9; ++i) EXPECT_NEAR(pose.rotation[i], R[i], 1e-6f) << i;
+  EXPECT_NEAR(pose.translation[0], 1.25f, 1e-6f);
+  EXPECT_EQ(pose.translation[1], 0.0f);
+  EXPECT_NEAR(pose.translation[2], -3.5f, 1e-6f);
+  // A model's 4-value prediction decodes the same way.
+  EXPECT_NEAR(decode_canon(frame.narrow(0, 0, 4)).translation[2], -3.5f, 1e-6f);
+  expect_error([] { encode_canon(Tensor::zeros(Shape{6})); }, {"9 values", "[6]"});
+}
+
+TEST(Canon, PlacesPerson1ForAKnownRelativePose) {
+  // Person 0: no rotation, at (1, 0, 2). Person 1: rotated 90° about +y (rows [0 0 1; 0 1 0; −1 0 0]),
+  // at (3, 0, −1). M = R0·R1ᵀ = R1ᵀ = [0 0 −1; 0 1 0; 1 0 0]; t1 − t0 = (2, 0, −3).
+  // p = (1, 2, 3) -> M·p = (−3, 2, 1) -> (−1, 2, −2).
+  const Tensor c0 = encode_canon(Tensor::from_vector(Shape{9}, {1, 0, 0, 0, 1, 0, 1, 0, 2}));
+  const Tensor c1 = encode_canon(Tensor::from_vector(Shape{9}, {0, 0, 1, 0, 1, 0, 3, 0, -1}));
+  Tensor joints = Tensor::zeros(Shape{2, kJoints, 3});
+  joints.data()[0] = 1, joints.data()[1] = 2, joints.data()[2] = 3;
+  const float last[3] = {-4, 0.5f, 7};  // frame 1, joint 21
+  std::copy(last, last + 3, joints.data() + (2 * kJoints - 1) * 3);
+  const Tensor placed = place_person1(joints, c0, c1);
+  ASSERT_EQ(placed.shape(), joints.shape());
+  const float* q = placed.data();
+  EXPECT_NEAR(q[0], -1.0f, 1e-5f);
+  EXPECT_NEAR(q[1], 2.0f, 1e-5f);
+  EXPECT_NEAR(q[2], -2.0f, 1e-5f);
+  // A joint at the origin lands at t1 − t0.
+  EXPECT_NEAR(q[3], 2.0f, 1e-5f);
+  EXPECT_NEAR(q[5], -3.0f, 1e-5f);
+  // (−4, 0.5, 7) -> M·p = (−7, 0.5, −4) -> (−5, 0.5, −7).
+  const float* r = q + (2 * kJoints - 1) * 3;
+  EXPECT_NEAR(r[0], -5.0f, 1e-5f);
+  EXPECT_NEAR(r[1], 0.5f, 1e-5f);
+  EXPECT_NEAR(r[2], -7.0f, 1e-5f);
+  // Identical canon frames leave person 1 where it is.
+  const Tensor same = place_person1(joints, c1, c1);
+  for (int64_t i = 0; i < joints.numel(); ++i) EXPECT_NEAR(same.data()[i], joints.data()[i], 1e-5f);
+}
+
+TEST(TwoPersonDataset, LoadsSplitsMirrorsAndReplicates) {
+  TempDir dir;
+  write_dataset(dir.path);
+  TwoPersonOptions opt;
+  opt.replicas = 3;
+  const TwoPersonDataset ds(dir.path.string(), {"train", "validation"}, opt);
+  ASSERT_EQ(ds.num_sequences(), 4);  // courtyard, courtyard_M, street, office; short skipped (< 80)
+  EXPECT_EQ(ds.skipped(), 1);
+  EXPECT_EQ(ds.size(), 12);
+  EXPECT_EQ(ds.sequence_name(0), "courtyard");
+  EXPECT_EQ(ds.sequence_name(1), "courtyard_M");
+  EXPECT_EQ(ds.sequence_name(2), "street");
+  EXPECT_EQ(ds.sequence_name(3), "office");
+  EXPECT_EQ(ds.captions(1), ds.captions(0));  // the mirror shares the original's captions
+  EXPECT_EQ(ds.captions(2).size(), 5u);
+  EXPECT_EQ(ds.sequence_length(3), 120);
+
+  TwoPersonOptions plain = opt;
+  plain.mirrored = false;
+  EXPECT_EQ(TwoPersonDataset(dir.path.string(), {"train"}, plain).num_sequences(), 2);
+  const TwoPersonDataset test(dir.path.string(), {"test"}, opt);
+  EXPECT_TRUE(test.captions(0).empty());
+  Generator rng(1);
+  EXPECT_EQ(test.get(0, rng).caption, "");
+  expect_error([&] { ds.get(12, rng); }, {"[0, 12)", "12"});
+}
+
+TEST(TwoPersonDataset, PrefixItemsAre81FramesWithCanon) {
+  TempDir dir;
+  write_dataset(dir.path);
+  TwoPersonOptions opt;
+  opt.replicas = 2;
+  const TwoPersonDataset ds(dir.path.string(), {"train"}, opt);
+  Generator rng(8);
+  int current0 = 0;
+  std::set<int64_t> offsets;
+  for (int k = 0; k < 400; ++k) {
+    const int64_t index = k % ds.size();
+    const TwoPersonDataset::Item it = ds.get(index, rng);
+    ASSERT_EQ(it.motion.shape(), (Shape{81, F}));
+    ASSERT_EQ(it.other_motion.shape(), (Shape{81, F}));
+    EXPECT_EQ(it.length, 81);
+    const int cur = it.person_id, other = 1 - cur;
+    current0 += cur == 0;
+    const int seq_id = static_cast<int>(index % ds.num_sequences());  // courtyard 0, courtyard_M 1, street 2
+    const Tensor canon_cur = encode_canon(Tensor::from_vector(Shape{9}, canon9(cur, seq_id)));
+    const Tensor canon_other = encode_canon(Tensor::from_vector(Shape{9}, canon9(other, seq_id)));
+    for (int64_t f = 0; f < F; ++f) {
+      ASSERT_EQ(it.motion.data()[f], canon_cur.data()[f]) << f;
+      ASSERT_EQ(it.other_motion.data()[f], canon_other.data()[f]) << f;
+    }
+    // Frames 1..80 are one window of both persons, in step.
+    const int64_t t0 = std::lround((it.motion.data()[F] - raw_value(cur, 0, 0)) / 100.0f);
+    for (int64_t t = 0; t < 80; ++t) {
+      ASSERT_EQ(it.motion.data()[(1 + t) * F + 7], raw_value(cur, t0 + t, 7));
+      ASSERT_EQ(it.other_motion.data()[(1 + t) * F + 7], raw_value(other, t0 + t, 7));
+    }
+    EXPECT_LE(t0 + 80, ds.sequence_length(index % ds.num_sequences()));
+    if (seq_id == 2) offsets.insert(t0);  // street: 100 frames, offsets 0..20
+  }
+  EXPECT_NEAR(current0, 200, 50);
+  EXPECT_EQ(*offsets.begin(), 0);
+  EXPECT_EQ(*offsets.rbegin(), 20);
+}
+
+TEST(TwoPersonDataset, TextItemsAre197FramesWithACaption) {
+  TempDir dir;
+  write_dataset(dir.path);
+  TwoPersonOptions opt;
+  opt.mode = TwoPersonMode::text;
+  opt.replicas = 1;
+  opt.mirrored = false;
+  const TwoPersonDataset ds(dir.path.string(), {"train"}, opt);  // courtyard 150, street 100
+  Generator rng(21);
+  std::set<int64_t> lengths;
+  std::set<std::string> captions;
+  for (int k = 0; k < 600; ++k) {
+    const TwoPersonDataset::Item it = ds.get(0, rng);
+    ASSERT_EQ(it.motion.shape(), (Shape{197, F}));
+    ASSERT_EQ(it.other_motion.shape(), (Shape{197, F}));
+    const int64_t frames = it.length - 1;
+    EXPECT_EQ(frames % 4, 0);
+    lengths.insert(frames);
+    captions.insert(it.caption);
+    for (int64_t t = it.length; t < 197; ++t) ASSERT_EQ(it.motion.data()[t * F + 5], 0.0f);
+  }
+  // Uniform in [80, min(196, 150)] then down to a multiple of 4: 80, 84, ..., 148.
+  EXPECT_EQ(*lengths.begin(), 80);
+  EXPECT_EQ(*lengths.rbegin(), 148);
+  EXPECT_EQ(lengths.size(), 18u);
+  EXPECT_EQ(captions.size(), 5u);
+  EXPECT_TRUE(captions.count("courtyard caption 3"));
+
+  const std::vector<int64_t> idx = {0, 1, 1, 0};
+  Generator a(3), b(3), c(4);
+  const TwoPersonDataset::Batch x = ds.sample_batch(idx, a), y = ds.sample_batch(idx, b), z = ds.sample_batch(idx, c);
+  ASSERT_EQ(x.motion.shape(), (Shape{4, 197, F}));
+  ASSERT_EQ(x.mask.shape(), (Shape{4, 197}));
+  for (int64_t i = 0; i < 4; ++i) {
+    float valid = 0;
+    for (int64_t t = 0; t < 197; ++t) valid += x.mask.data()[i * 197 + t];
+    EXPECT_EQ(valid, static_cast<float>(x.lengths[i]));
+  }
+  EXPECT_EQ(x.motion.to_vector(), y.motion.to_vector());
+  EXPECT_EQ(x.person_ids, y.person_ids);
+  EXPECT_EQ(x.texts, y.texts);
+  EXPECT_TRUE(x.motion.to_vector() != z.motion.to_vector() || x.texts != z.texts);
+  EXPECT_EQ(ds.epoch_order(5, 0), ds.epoch_order(5, 0));
+}
+
+TEST(TwoPersonDataset, ErrorsNameTheFile) {
+  TempDir dir;
+  write_dataset(dir.path);
+  const std::string root = dir.path.string();
+  write_sequence(dir.path, "validation", "four", 100, 4, 6);
+  expect_error([&] { TwoPersonDataset(root, {"validation"}); },
+               {(dir.path / "text" / "validation" / "four_p0.txt").string(), "exactly 5 captions, got 4"});
+  fs::remove(dir.path / "text" / "validation" / "four_p0.txt");
+  expect_error([&] { TwoPersonDataset(root, {"validation"}); }, {"four_p0.txt", "missing caption file"});
+  fs::remove_all(dir.path / "new_joint_vecs" / "validation");
+
+  expect_error([&] { TwoPersonDataset(root, {"validation"}); }, {"validation", "missing split folder"});
+  expect_error([&] { TwoPersonDataset(root, {"val"}); }, {"train, validation or test", "'val'"});
+
+  fs::remove(dir.path / "new_joint_vecs" / "train" / "street_p1.npy");
+  expect_error([&] { TwoPersonDataset(root, {"train"}); }, {"street_p1.npy", "missing feature file"});
+  write_npy((dir.path / "new_joint_vecs" / "train" / "street_p1.npy").string(), Tensor::zeros(Shape{99, F}));
+  expect_error([&] { TwoPersonDataset(root, {"train"}); }, {"street_p1.npy", "100 frames", "99"});
+  write_npy((dir.path / "new_joint_vecs" / "train" / "street_p1.npy").string(), Tensor::zeros(Shape{100, 250}));
+  expect_error([&] { TwoPersonDataset(root, {"train"}); }, {"street_p1.npy", "263", "[100, 250]"});
+  write_npy((dir.path / "new_joint_vecs" / "train" / "street_p1.npy").string(), Tensor::zeros(Shape{100, F}));
+  write_npy((dir.path / "canon_data" / "train" / "street_p0.npy").string(), Tensor::zeros(Shape{6}));
+  expect_error([&] { TwoPersonDataset(root, {"train"}); }, {"canon_data", "street_p0.npy", "9 values", "[6]"});
+
+  TwoPersonOptions text;
+  text.mode = TwoPersonMode::text;
+  expect_error([&] { TwoPersonDataset(root, {"test"}, text); }, {"lab_p0.txt", "text mode needs captions"});
+}
+
+// The reader on the procedural two-person corpus (data/synth): all three splits, both modes.
+TEST(TwoPersonDataset, ReadsTheSynthCorpus) {
+  TempDir dir;
+  synth::SynthOptions opt;
+  opt.seed = 5, opt.two_person = true, opt.out = dir.path.string();
+  opt.train_pairs = 4, opt.val_pairs = 1, opt.test_pairs = 1;
+  synth::synthesize_corpus(opt);
+  for (TwoPersonMode mode : {TwoPersonMode::prefix, TwoPersonMode::text}) {
+    TwoPersonOptions o;
+    o.mode = mode;
+    o.replicas = 2;
+    const TwoPersonDataset ds(dir.path.string(), {"train", "validation", "test"}, o);
+    EXPECT_EQ(ds.num_sequences() + ds.skipped(), 12);  // 6 pairs and their mirrors
+    EXPECT_GT(ds.num_sequences(), 0);
+    Generator rng(2);
+    for (int64_t i = 0; i < ds.size(); ++i) {
+      const TwoPersonDataset::Item it = ds.get(i, rng);
+      EXPECT_EQ(it.motion.size(0), mode == TwoPersonMode::prefix ? 81 : 197);
+      EXPECT_FALSE(it.caption.empty());  // the corpus annotates every split
+    }
+  }
+}
+
+}  // namespace
+}  // namespace pm::data

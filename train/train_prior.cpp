@@ -1,0 +1,174 @@
+// The prior's training loop (see train_prior.h).
+#include "train/train_prior.h"
+
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <future>
+#include <sstream>
+
+#include "data/humanml_dataset.h"
+#include "nn/optim.h"
+#include "tensor/ops.h"
+
+namespace pm::train {
+
+namespace {
+
+// Independent counter streams of one seed: stream s of step k starts at counter (k·8 + s)·2^32.
+Generator stream(uint64_t seed, int64_t step, int s) {
+  Generator g(seed);
+  g.set_state(seed, (static_cast<uint64_t>(step) * 8 + static_cast<uint64_t>(s)) << 32);
+  return g;
+}
+enum Stream { kData = 0, kTimestep = 1, kNoise = 2, kDropout = 3 };
+
+struct StepBatch {
+  data::HumanMLDataset::Batch batch;
+  std::vector<int64_t> t;
+  Tensor noise;
+};
+
+StepBatch make_batch(const data::HumanMLDataset& ds, const PriorTrainOptions& opt, int64_t step, int64_t steps_T) {
+  const int64_t per_epoch = ds.size() / opt.batch;
+  const int64_t epoch = step / per_epoch, at = step % per_epoch;
+  const std::vector<int64_t> order = ds.epoch_order(opt.seed, epoch);
+  Generator data_rng = stream(opt.seed, step, kData), t_rng = stream(opt.seed, step, kTimestep),
+            noise_rng = stream(opt.seed, step, kNoise);
+  StepBatch b;
+  b.batch = ds.sample_batch(std::span<const int64_t>(order.data() + at * opt.batch, opt.batch), data_rng);
+  for (int64_t i = 0; i < opt.batch; ++i) b.t.push_back(static_cast<int64_t>(data::uniform_below(t_rng, steps_T)));
+  b.noise = Tensor::randn(b.batch.motion.shape(), noise_rng);
+  return b;
+}
+
+void write_log(const std::string& path, const std::vector<std::pair<int64_t, double>>& rows, bool append) {
+  std::ofstream f(path, append ? std::ios::app : std::ios::trunc);
+  PM_CHECK(f.good(), "train: cannot write the loss log ", path);
+  if (!append) f << "step,loss\n";
+  for (const auto& [s, l] : rows) f << s << "," << l << "\n";
+}
+
+// The log rows of a resumed run up to its step (the rows after it belong to a lost future).
+std::vector<std::pair<int64_t, double>> read_log(const std::string& path, int64_t up_to) {
+  std::vector<std::pair<int64_t, double>> rows;
+  std::ifstream f(path);
+  std::string line;
+  std::getline(f, line);  // header
+  while (std::getline(f, line)) {
+    std::istringstream ss(line);
+    int64_t s = 0;
+    char comma = 0;
+    double l = 0;
+    if (ss >> s >> comma >> l && s <= up_to) rows.emplace_back(s, l);
+  }
+  return rows;
+}
+
+}  // namespace
+
+Tensor masked_l2(const Tensor& pred, const Tensor& target, const Tensor& mask) {
+  PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape(), "masked_l2: expected pred and target (B, T, F) of one shape, got ",
+           pred.shape(), " and ", target.shape());
+  const int64_t B = pred.size(0), T = pred.size(1), F = pred.size(2);
+  PM_CHECK(mask.shape() == (Shape{B, T}), "masked_l2: expected a mask of shape [", B, ", ", T, "], got ", mask.shape());
+  Tensor w = Tensor::empty(Shape{B});
+  for (int64_t b = 0; b < B; ++b) {
+    double valid = 0;
+    for (int64_t t = 0; t < T; ++t) valid += mask.data()[b * T + t];
+    w.data()[b] = valid > 0 ? static_cast<float>(1.0 / (valid * static_cast<double>(F))) : 0.0f;
+  }
+  Tensor d = sub(pred, target);
+  Tensor per_row = sum(mask_mul(mul(d, d), mask.reshape(Shape{B, T, 1})), {1, 2});  // (B)
+  return mean(mask_mul(per_row, w));
+}
+
+TrainResult train_prior(const PriorTrainOptions& opt) {
+  PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, "train prior: batch, steps and save_every must be positive");
+  PM_CHECK(!opt.out.empty(), "train prior: an output checkpoint path is required");
+  data::HumanMLDataset ds(opt.data, opt.split);
+  PM_CHECK(ds.size() >= opt.batch, "train prior: ", opt.data, " has ", ds.size(), " training items, fewer than one batch of ",
+           opt.batch);
+  infer::GaussianDiffusion diffusion(opt.diffusion);
+  PM_CHECK(opt.diffusion.respacing.empty(), "train prior: train on the full process (respacing is for sampling)");
+
+  std::unique_ptr<nn::Mdm> model;
+  nn::Checkpoint resumed;
+  int64_t step = 0;
+  std::vector<std::pair<int64_t, double>> log_rows;
+  if (opt.resume) {
+    model = nn::load_mdm(opt.out, &resumed);
+    PM_CHECK(resumed.step >= 0, "train prior: ", opt.out, " has no training step to resume from");
+    step = resumed.step;
+    log_rows = read_log(opt.out + ".loss.csv", step);
+  } else {
+    nn::MdmConfig c = opt.model;
+    if (c.text_encoder.is_null()) {
+      std::vector<std::string> captions;
+      for (int64_t i = 0; i < ds.size(); ++i)
+        for (const auto& line : ds.texts(i)) captions.push_back(line.caption);
+      nn::BuiltinTextOptions t;
+      t.vocab = nn::build_vocab(captions);
+      t.output_dim = c.clip_dim;
+      c.text_encoder = t.to_json();
+    }
+    c.extra["diffusion_steps"] = opt.diffusion.steps;
+    c.extra["noise_schedule"] = opt.diffusion.schedule;
+    c.extra["sigma_small"] = opt.diffusion.sigma_small;
+    c.extra["dataset"] = "humanml";
+    Generator init(opt.seed ^ 0x9E3779B97F4A7C15ull);
+    model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
+  }
+  model->config.extra["train"] = {{"batch", opt.batch}, {"lr", opt.lr}, {"seed", opt.seed}, {"data", opt.data}};
+  nn::FlatParameters flat = nn::flatten_parameters(*model);
+  nn::AdamWOptions ao;
+  ao.lr = opt.lr;
+  ao.weight_decay = opt.weight_decay;
+  nn::AdamW adam(flat, ao);
+  if (opt.resume) adam.load_state(resumed.optimizer, step);
+  Generator dropout_rng(0);
+  model->set_generator(&dropout_rng);
+  model->train();
+
+  const std::string log_path = opt.out + ".loss.csv";
+  write_log(log_path, log_rows, false);
+  std::vector<std::pair<int64_t, double>> pending;
+  auto save = [&](int64_t at) {
+    nn::save_mdm(opt.out, *model, adam.state(), at);
+    write_log(log_path, pending, true);
+    pending.clear();
+  };
+  TrainResult result{step, NAN};
+  if (opt.progress) opt.progress(step, opt.steps, step ? "resumed" : "");
+  // The next batch is assembled on another thread while this step runs.
+  std::future<StepBatch> next;
+  if (step < opt.steps) next = std::async(std::launch::async, make_batch, std::cref(ds), std::cref(opt), step, diffusion.num_steps());
+  while (step < opt.steps) {
+    StepBatch b = next.get();
+    if (step + 1 < opt.steps)
+      next = std::async(std::launch::async, make_batch, std::cref(ds), std::cref(opt), step + 1, diffusion.num_steps());
+    dropout_rng = stream(opt.seed, step, kDropout);
+    flat.zero_grad();
+    Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise);
+    Tensor text = model->encode_text(b.batch.texts);
+    Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text);
+    Tensor loss = masked_l2(x0_hat, b.batch.motion, b.batch.mask);
+    loss.backward();
+    if (opt.grad_clip > 0) nn::clip_grad_norm(flat, opt.grad_clip);
+    adam.step();
+    ++step;
+    result = {step, loss.item()};
+    PM_CHECK(std::isfinite(result.loss), "train prior: the loss became ", result.loss, " at step ", step);
+    pending.emplace_back(step, result.loss);
+    if (opt.progress) {
+      char info[48];
+      std::snprintf(info, sizeof info, "loss %.4f", result.loss);
+      opt.progress(step, opt.steps, info);
+    }
+    if (step % opt.save_every == 0 || step == opt.steps) save(step);
+  }
+  return result;
+}
+
+}  // namespace pm::train

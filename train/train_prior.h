@@ -1,0 +1,43 @@
+// Training the MDM prior (spec §2.2–2.3): masked x0-MSE on normalised features, AdamW, uniform
+// timesteps, condition dropout; with the built-in text encoder trained jointly. Checkpoints are
+// written atomically every save_every steps and at the end, and a run resumes exactly: every
+// random draw of step k (batch order, crops, captions, timesteps, noise, dropout) comes from
+// counters derived from (seed, k) alone, so k steps + resume + n steps = k + n straight steps.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "infer/diffusion.h"
+#include "nn/mdm.h"
+#include "tensor/progress.h"
+
+namespace pm::train {
+
+struct PriorTrainOptions {
+  std::string data;     // a HumanML3D-layout folder (new_joint_vecs, texts, Mean/Std, splits)
+  std::string split = "train";
+  std::string out;      // the checkpoint to write (atomically); the loss log goes to out + ".loss.csv"
+  bool resume = false;  // continue from `out` (its weights, optimizer state and step)
+  nn::MdmConfig model;  // a fresh run fills model.text_encoder with the corpus vocabulary
+  infer::DiffusionConfig diffusion;
+  int64_t batch = 64;
+  int64_t steps = 1000;     // total steps to reach (a resumed run continues up to it)
+  double lr = 1e-4, weight_decay = 0.0, grad_clip = 0.0;  // grad_clip 0: off (the original clips nothing)
+  int64_t save_every = 500;
+  uint64_t seed = 0;
+  ProgressFn progress;
+};
+
+struct TrainResult {
+  int64_t step = 0;
+  double loss = 0.0;  // the last step's loss
+};
+
+TrainResult train_prior(const PriorTrainOptions& opt);
+
+// The per-sample masked L2 of the original (masked_l2): Σ(x̂0 − x0)²·mask / (Σmask · F) for each
+// row, then the batch mean. pred, target (B, T, F); mask (B, T), 1 on valid frames.
+Tensor masked_l2(const Tensor& pred, const Tensor& target, const Tensor& mask);
+
+}  // namespace pm::train
