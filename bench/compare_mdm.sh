@@ -18,7 +18,7 @@ OMP_NUM_THREADS="$threads" "$build/bench/bench_mdm" --benchmark_format=json --be
 import json, re, sys
 ours = {}
 for b in json.load(open(sys.argv[1]))["benchmarks"]:
-    name = b["run_name"].removesuffix("/real_time")
+    name = re.sub(r"/iterations:\d+", "", b["run_name"].removesuffix("/real_time"))
     ours[name] = None if b.get("error_occurred") else (b["real_time"], b.get("GFLOP/s"))
 torch = {}
 for line in open(sys.argv[2]):

@@ -10,5 +10,6 @@ void add_info(CLI::App& app);
 void add_denoise(CLI::App& app);
 void add_export(CLI::App& app);
 void add_dataset(CLI::App& app);
+void add_train(CLI::App& app);
 
 }  // namespace pm::cli

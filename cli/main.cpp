@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   pm::cli::add_dataset(app);
   pm::cli::add_denoise(app);
   pm::cli::add_export(app);
+  pm::cli::add_train(app);
   app.require_subcommand(0, 1);
   try {
     app.parse(argc, argv);

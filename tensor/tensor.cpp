@@ -17,7 +17,8 @@ namespace {
 // Freed buffers of 1 MiB and more are kept for reuse by the next buffer of the same size class.
 // First-touching fresh pages from the kernel is slow (measured here: ~200 ms for a new 40 MB
 // buffer against ~10 ms for a reused one), and a training step or a sampling loop allocates the
-// same activation shapes again and again. Classes are 256 KiB multiples; at most 1 GiB is kept.
+// same activation shapes again and again. Classes are 256 KiB multiples; at most 8 GiB is kept (a
+// batch-64 training step of the full-size MDM peaks near 4.7 GB and runs 2x slower with a 1 GiB cap).
 class BufferCache {
  public:
 #if defined(__SANITIZE_ADDRESS__)
@@ -25,7 +26,7 @@ class BufferCache {
 #else
   static constexpr bool kEnabled = true;
 #endif
-  static constexpr size_t kMinBytes = size_t{1} << 20, kClass = size_t{256} << 10, kMaxCached = size_t{1} << 30;
+  static constexpr size_t kMinBytes = size_t{1} << 20, kClass = size_t{256} << 10, kMaxCached = size_t{8} << 30;
   static size_t round(size_t bytes) {
     return bytes < kMinBytes ? (bytes + 63) / 64 * 64 : (bytes + kClass - 1) / kClass * kClass;
   }

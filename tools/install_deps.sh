@@ -8,7 +8,8 @@ set -euo pipefail
 packages=(cmake g++ make git pkg-config libxsimd-dev libhdf5-dev libcli11-dev libgtest-dev libbenchmark-dev
           nlohmann-json3-dev zlib1g-dev chromium)
 if [ "${1:-}" = "--peers" ]; then
-  packages+=(python3-torch python3-h5py python3-numpy nodejs npm)
+  # OpenBLAS: without it Debian's torch runs its matrix products on the reference netlib BLAS.
+  packages+=(python3-torch python3-h5py python3-numpy libopenblas0-pthread nodejs npm)
 fi
 missing=()
 for p in "${packages[@]}"; do

@@ -1,0 +1,51 @@
+// `priormdm train prior`: train an MDM prior (with the built-in text encoder) on a HumanML3D-layout
+// folder, with a progress bar, atomic checkpoints and exact resume.
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "cli/commands.h"
+#include "cli/progress.h"
+#include "train/train_prior.h"
+
+namespace pm::cli {
+
+void add_train(CLI::App& app) {
+  auto* train = app.add_subcommand("train", "Training");
+  train->require_subcommand(1);
+  auto o = std::make_shared<train::PriorTrainOptions>();
+  o->model.latent_dim = 256, o->model.layers = 4, o->model.heads = 4, o->model.ff_size = 512, o->model.clip_dim = 256;
+  auto* prior = train->add_subcommand("prior", "Train an MDM prior and its built-in text encoder");
+  prior->add_option("--data", o->data, "HumanML3D-layout folder (e.g. from `priormdm dataset synth`)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  prior->add_option("--out", o->out, "Checkpoint to write (.h5); the loss log goes beside it")->required();
+  prior->add_flag("--resume", o->resume, "Continue from --out (weights, optimizer state and step)");
+  prior->add_option("--steps", o->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);
+  prior->add_option("--batch", o->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  prior->add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  prior->add_option("--weight-decay", o->weight_decay, "AdamW weight decay")->capture_default_str();
+  prior->add_option("--grad-clip", o->grad_clip, "Clip the gradient's global norm (0: off)")->capture_default_str();
+  prior->add_option("--save-every", o->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
+  prior->add_option("--seed", o->seed, "Seed of every random draw")->capture_default_str();
+  prior->add_option("--latent-dim", o->model.latent_dim, "Transformer width")->capture_default_str();
+  prior->add_option("--layers", o->model.layers, "Transformer layers")->capture_default_str();
+  prior->add_option("--heads", o->model.heads, "Attention heads")->capture_default_str();
+  prior->add_option("--ff-size", o->model.ff_size, "Feed-forward width")->capture_default_str();
+  prior->add_option("--dropout", o->model.dropout, "Dropout")->capture_default_str();
+  prior->add_option("--cond-mask-prob", o->model.cond_mask_prob, "Condition dropout (for classifier-free guidance)")
+      ->capture_default_str();
+  prior->add_option("--text-dim", o->model.clip_dim, "Width of the text embedding")->capture_default_str();
+  prior->add_option("--diffusion-steps", o->diffusion.steps, "Diffusion steps")->capture_default_str();
+  prior->add_option("--noise-schedule", o->diffusion.schedule, "cosine or linear")->capture_default_str();
+  prior->callback([o] {
+    Progress bar("train");
+    o->progress = bar.callback();
+    const train::TrainResult r = train::train_prior(*o);
+    bar.finish();
+    std::printf("wrote %s at step %lld (loss %.4f); loss log %s.loss.csv\n", o->out.c_str(),
+                static_cast<long long>(r.step), r.loss, o->out.c_str());
+  });
+}
+
+}  // namespace pm::cli
