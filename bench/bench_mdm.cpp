@@ -86,13 +86,15 @@ void BM_mdm_train_step(benchmark::State& state) {
     return;
   }
   s.model.train();
-  for (auto _ : state) {
+  auto step = [&] {
     flat.zero_grad();
     pm::Tensor loss = pm::mse_loss(s.model.forward(s.x, s.t, s.text), target);
     loss.backward();
     opt.step();
     benchmark::DoNotOptimize(flat.values.data());
-  }
+  };
+  step();  // warm-up: the first step faults in every activation buffer (PyTorch's peer warms up twice)
+  for (auto _ : state) step();
   // Forward plus a backward of about twice its work.
   state.counters["GFLOP/s"] =
       benchmark::Counter(3e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
