@@ -4,9 +4,11 @@
 #include <cstdint>
 #include <set>
 
+#include "support/gradcheck.h"
 #include "tensor/autograd.h"
 #include "tensor/parallel.h"
 #include "tensor/random.h"
+#include "tensor/ops.h"
 #include "tensor/tensor.h"
 
 namespace pm {
@@ -166,6 +168,29 @@ TEST(Tensor, LargeBuffersAreReusedFromTheCache) {
   Tensor small = Tensor::zeros(Shape{100});  // small buffers bypass the cache
   EXPECT_EQ(cached_buffer_bytes(), 0u);
   release_cached_buffers();
+}
+
+}  // namespace
+}  // namespace pm
+
+namespace pm {
+namespace {
+
+TEST(CoreGrad, CloneReshapeNarrowViews) {
+  for (int64_t n : {1, 3, 17, 33, 129}) {
+    Tensor x = testing::rand_input(Shape{2, n}, n);
+    EXPECT_TRUE(testing::gradcheck([](const std::vector<Tensor>& in) { return in[0].clone(); }, {x})) << n;
+    EXPECT_TRUE(testing::gradcheck([n](const std::vector<Tensor>& in) { return in[0].reshape(Shape{n, 2}); }, {x})) << n;
+    EXPECT_TRUE(testing::gradcheck([](const std::vector<Tensor>& in) { return in[0].narrow(0, 1, 1); }, {x})) << n;
+    // A view used twice: both paths accumulate into the same leaf.
+    EXPECT_TRUE(testing::gradcheck(
+        [n](const std::vector<Tensor>& in) {
+          Tensor v = in[0].reshape(Shape{2 * n});
+          return concat({v, v.narrow(0, 0, n)}, 0);
+        },
+        {x}))
+        << n;
+  }
 }
 
 }  // namespace
