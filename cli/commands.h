@@ -11,5 +11,6 @@ void add_denoise(CLI::App& app);
 void add_export(CLI::App& app);
 void add_dataset(CLI::App& app);
 void add_train(CLI::App& app);
+void add_generate(CLI::App& app);
 
 }  // namespace pm::cli

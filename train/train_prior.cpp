@@ -117,6 +117,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     c.extra["noise_schedule"] = opt.diffusion.schedule;
     c.extra["sigma_small"] = opt.diffusion.sigma_small;
     c.extra["dataset"] = "humanml";
+    // The normalisation travels with the model, so sampling needs no dataset folder.
+    c.extra["normalization"] = {{"mean", ds.mean().to_vector()}, {"std", ds.std_dev().to_vector()}};
     Generator init(opt.seed ^ 0x9E3779B97F4A7C15ull);
     model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
   }

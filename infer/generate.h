@@ -1,0 +1,33 @@
+// Text-to-motion sampling with a prior that carries its built-in text encoder and normalisation:
+// prompts and lengths in, a motion file (joints, features, lengths, texts) out. One batched,
+// classifier-free-guided sampling loop over every (prompt, sample) row.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "data/motion_file.h"
+#include "nn/mdm.h"
+#include "tensor/progress.h"
+
+namespace pm::infer {
+
+struct GenerateOptions {
+  std::vector<std::string> texts;
+  std::vector<int64_t> frames;  // one per text, or one for all
+  int64_t samples = 1;          // per text
+  float guidance = 2.5f;        // 1: the conditional model alone; 0: unconditional
+  int64_t steps = 0;            // respaced sampling steps; 0: the model's full process
+  uint64_t seed = 0;
+  ProgressFn progress;
+};
+
+// The model's normalisation (config "normalization": {"mean": [F], "std": [F]}).
+std::pair<Tensor, Tensor> model_normalization(const nn::Mdm& model);
+
+// Throws for empty text, lengths outside [1, max_frames] and models without a built-in encoder.
+// Unknown words are appended to `unknown` (each once).
+data::MotionFile generate(const nn::Mdm& model, const GenerateOptions& opt, std::vector<std::string>* unknown = nullptr);
+
+}  // namespace pm::infer

@@ -1,0 +1,85 @@
+// Text to motion end to end with a tiny prior trained for a few steps: shapes, lengths, texts,
+// determinism, unknown words, and clear errors for bad requests.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <unistd.h>
+
+#include "infer/generate.h"
+#include "support/expect.h"
+#include "support/tiny_corpus.h"
+#include "train/train_prior.h"
+
+namespace pm {
+namespace {
+
+namespace fs = std::filesystem;
+
+class Generate : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = fs::temp_directory_path() / ("pm_generate_" + std::to_string(::getpid()));
+    testing::write_tiny_corpus((dir_ / "data").string(), 8);
+    train::PriorTrainOptions o;
+    o.data = (dir_ / "data").string();
+    o.out = (dir_ / "m.h5").string();
+    o.model.latent_dim = 32, o.model.layers = 2, o.model.heads = 2, o.model.ff_size = 48, o.model.clip_dim = 16;
+    o.batch = 4;
+    o.steps = 3;
+    train::train_prior(o);
+    model_ = nn::load_mdm(o.out).release();
+    model_->eval();
+  }
+  static void TearDownTestSuite() {
+    delete model_;
+    fs::remove_all(dir_);
+  }
+  static inline fs::path dir_;
+  static inline nn::Mdm* model_ = nullptr;
+};
+
+TEST_F(Generate, WritesJointsFeaturesLengthsAndTexts) {
+  infer::GenerateOptions o;
+  o.texts = {"a person walks", "someone jumps around"};
+  o.frames = {30, 12};
+  o.samples = 2;
+  o.steps = 10;
+  int64_t last = 0;
+  o.progress = [&](int64_t done, int64_t total, const std::string&) {
+    EXPECT_EQ(total, 10);
+    last = done;
+  };
+  data::MotionFile mf = infer::generate(*model_, o);
+  EXPECT_EQ(last, 10);
+  EXPECT_EQ(mf.joints.shape(), (Shape{4, 30, 22, 3}));
+  EXPECT_EQ(mf.features.shape(), (Shape{4, 30, 263}));
+  EXPECT_EQ(mf.lengths, (std::vector<int64_t>{30, 30, 12, 12}));
+  EXPECT_EQ(mf.texts[2], "someone jumps around");
+  for (int64_t i = 0; i < mf.joints.numel(); ++i) ASSERT_TRUE(std::isfinite(mf.joints.data()[i]));
+  // The same seed gives the same motion; another seed another one.
+  EXPECT_EQ(infer::generate(*model_, o).joints.to_vector(), mf.joints.to_vector());
+  o.seed = 1;
+  EXPECT_NE(infer::generate(*model_, o).joints.to_vector(), mf.joints.to_vector());
+}
+
+TEST_F(Generate, ReportsUnknownWordsAndRejectsBadRequests) {
+  infer::GenerateOptions o;
+  o.texts = {"a person moonwalks"};
+  o.frames = {20};
+  o.steps = 2;
+  std::vector<std::string> unknown;
+  infer::generate(*model_, o, &unknown);
+  EXPECT_EQ(unknown, (std::vector<std::string>{"moonwalks"}));
+  o.texts = {"  "};
+  testing::expect_error([&] { infer::generate(*model_, o); }, {"empty"});
+  o.texts = {"a person walks"};
+  o.frames = {197};
+  testing::expect_error([&] { infer::generate(*model_, o); }, {"197 frames", "[1, 196]"});
+  o.frames = {0};
+  testing::expect_error([&] { infer::generate(*model_, o); }, {"0 frames"});
+  o.frames = {20, 20};
+  testing::expect_error([&] { infer::generate(*model_, o); }, {"one length or one per prompt"});
+}
+
+}  // namespace
+}  // namespace pm
