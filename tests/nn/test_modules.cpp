@@ -95,10 +95,15 @@ TEST_P(Battery, TrainAndEvalForward) {
   drop.set_state(7, 0);
   const std::vector<float> t2 = s.run(*m, in).to_vector();
   EXPECT_EQ(t1, t2) << s.name << ": the same generator state must give the same training forward";
-  if (s.has_dropout) EXPECT_NE(t1, e1) << s.name << ": dropout should change the training forward";
-  else EXPECT_EQ(t1, e1) << s.name;
+  if (s.has_dropout) {
+    EXPECT_NE(t1, e1) << s.name << ": dropout should change the training forward";
+  } else {
+    EXPECT_EQ(t1, e1) << s.name;
+  }
   m->set_generator(nullptr);
-  if (s.has_dropout) EXPECT_THROW(s.run(*m, in), Error) << s.name << ": training without a generator";
+  if (s.has_dropout) {
+    EXPECT_THROW(s.run(*m, in), Error) << s.name << ": training without a generator";
+  }
 }
 
 TEST_P(Battery, NoGradEqualsTapedPath) {
