@@ -1,5 +1,5 @@
 // `priormdm generate`: text to motion with a prior, written as a motion file and optionally
-// exported (HTML viewer, BVH, NPY).
+// exported (HTML viewer, BVH, NPY); `priormdm edit`: MDM's editing by inpainting.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -11,6 +11,7 @@
 #include "data/export_bvh.h"
 #include "data/export_html.h"
 #include "data/export_npy.h"
+#include "infer/edit.h"
 #include "infer/generate.h"
 
 namespace pm::cli {
@@ -65,6 +66,44 @@ void add_generate(CLI::App& app) {
     if (!o->npy.empty()) data::export_npy(mf, o->npy), std::printf("wrote %s\n", o->npy.c_str());
     if (!o->bvh.empty())
       for (const auto& f : data::export_bvh(mf, o->bvh)) std::printf("wrote %s\n", f.c_str());
+  });
+}
+
+}  // namespace pm::cli
+
+namespace pm::cli {
+
+void add_edit(CLI::App& app) {
+  struct Opts {
+    infer::EditOptions e;
+    std::string model = default_model_path(), in, out, html;
+  };
+  auto o = std::make_shared<Opts>();
+  auto* cmd = app.add_subcommand("edit", "Edit a motion by inpainting: in_between, upper_body or prefix completion");
+  cmd->add_option("input", o->in, "Motion file with /features (from generate or a dataset)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--mode", o->e.mode, "in_between, upper_body, prefix, or comma-separated mask names")->capture_default_str();
+  cmd->add_option("--text", o->e.text, "Text for the generated part (default: unconditional)");
+  cmd->add_option("--prefix-frames", o->e.mask.prefix_length, "Frames kept by prefix")->capture_default_str();
+  cmd->add_option("--samples", o->e.samples, "Samples per input motion")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", o->e.seed, "Random seed")->capture_default_str();
+  cmd->add_option("--steps", o->e.steps, "Sampling steps (respaced; 0: the full process)")->capture_default_str();
+  cmd->add_option("--guidance", o->e.guidance, "Classifier-free guidance scale (with --text)")->capture_default_str();
+  cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
+  cmd->add_option("--out", o->out, "Motion file to write (.h5)")->required();
+  cmd->add_option("--html", o->html, "Also write the HTML viewer here");
+  cmd->callback([o] {
+    if (!std::filesystem::exists(o->model))
+      throw Error("edit: no model at " + o->model +
+                  (o->model == default_model_path() ? " (the built-in prior is not shipped yet: pass --model CKPT.h5)" : ""));
+    const std::unique_ptr<nn::Mdm> model = nn::load_mdm(o->model);
+    model->eval();
+    Progress bar("editing");
+    o->e.progress = bar.callback();
+    data::MotionFile mf = infer::edit(*model, data::read_motion_file(o->in), o->e);
+    bar.finish();
+    data::write_motion_file(o->out, mf);
+    std::printf("wrote %s\n", o->out.c_str());
+    if (!o->html.empty()) data::write_html(o->html, mf), std::printf("wrote %s\n", o->html.c_str());
   });
 }
 

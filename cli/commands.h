@@ -12,5 +12,6 @@ void add_export(CLI::App& app);
 void add_dataset(CLI::App& app);
 void add_train(CLI::App& app);
 void add_generate(CLI::App& app);
+void add_edit(CLI::App& app);
 
 }  // namespace pm::cli

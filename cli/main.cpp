@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
   pm::cli::add_export(app);
   pm::cli::add_train(app);
   pm::cli::add_generate(app);
+  pm::cli::add_edit(app);
   app.require_subcommand(0, 1);
   try {
     app.parse(argc, argv);

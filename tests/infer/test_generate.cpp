@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <unistd.h>
 
+#include "infer/edit.h"
 #include "infer/generate.h"
 #include "support/expect.h"
 #include "support/tiny_corpus.h"
@@ -79,6 +80,44 @@ TEST_F(Generate, ReportsUnknownWordsAndRejectsBadRequests) {
   testing::expect_error([&] { infer::generate(*model_, o); }, {"0 frames"});
   o.frames = {20, 20};
   testing::expect_error([&] { infer::generate(*model_, o); }, {"one length or one per prompt"});
+}
+
+TEST_F(Generate, EditKeepsTheKeptPartExactly) {
+  infer::GenerateOptions g;
+  g.texts = {"a person walks"};
+  g.frames = {40};
+  g.steps = 5;
+  data::MotionFile src = infer::generate(*model_, g);
+  for (const char* mode : {"in_between", "prefix", "upper_body"}) {
+    infer::EditOptions o;
+    o.mode = mode;
+    o.steps = 5;
+    o.samples = 2;
+    o.text = mode == std::string("prefix") ? "someone runs" : "";
+    data::MotionFile out = infer::edit(*model_, src, o);
+    ASSERT_EQ(out.features.shape(), (Shape{2, 40, 263})) << mode;
+    const Tensor keep = data::inpainting_mask(infer::edit_mask_names(mode), 40);
+    int64_t kept = 0, changed = 0;
+    for (int64_t s = 0; s < 2; ++s)
+      for (int64_t i = 0; i < 40 * 263; ++i) {
+        const float a = out.features.data()[s * 40 * 263 + i], b = src.features.data()[i];
+        if (keep.data()[i] == 1.0f) {
+          // Kept features go through normalise, x̂0 replacement and denormalise: float rounding only.
+          ASSERT_NEAR(a, b, 1e-4 * (1 + std::abs(b))) << mode << " " << i;
+          ++kept;
+        } else {
+          changed += std::abs(a - b) > 1e-3;
+        }
+      }
+    EXPECT_GT(kept, 0) << mode;
+    EXPECT_GT(changed, 0) << mode;
+  }
+  infer::EditOptions bad;
+  bad.mode = "left_elbow,tail";
+  testing::expect_error([&] { infer::edit(*model_, src, bad); }, {"tail", "left_wrist"});
+  data::MotionFile no_features = src;
+  no_features.features = Tensor();
+  testing::expect_error([&] { infer::edit(*model_, no_features, {}); }, {"/features"});
 }
 
 }  // namespace
