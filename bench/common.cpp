@@ -5,21 +5,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 
 #include "tensor/check.h"
 #include "tensor/parallel.h"
 
 namespace pm::bench {
 
-namespace {
-std::string cpu_model() {
-  std::ifstream in("/proc/cpuinfo");
-  for (std::string line; std::getline(in, line);)
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  return "unknown";
-}
-}  // namespace
 
 void add_context() {
   benchmark::AddCustomContext("priormdm_threads", std::to_string(num_threads()));

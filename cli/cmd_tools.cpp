@@ -1,6 +1,5 @@
 // Subcommands that inspect or convert: info, denoise (the parity harness), export.
 #include <cstdio>
-#include <fstream>
 #include <memory>
 #include <string>
 
@@ -15,14 +14,6 @@
 
 namespace pm::cli {
 
-namespace {
-std::string cpu_model() {
-  std::ifstream in("/proc/cpuinfo");
-  for (std::string line; std::getline(in, line);)
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  return "unknown";
-}
-}  // namespace
 
 void add_info(CLI::App& app) {
   auto* cmd = app.add_subcommand("info", "Print the build: CPU, threads and SIMD target");

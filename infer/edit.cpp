@@ -48,12 +48,7 @@ data::MotionFile edit(const nn::Mdm& model, const data::MotionFile& input, const
   NoGradGuard no_grad;
   const std::vector<std::string> texts(B, opt.text);
   Tensor text = model.encode_text(texts);
-  DiffusionConfig dc;
-  dc.steps = model.config.extra.value("diffusion_steps", int64_t{1000});
-  dc.schedule = model.config.extra.value("noise_schedule", std::string("cosine"));
-  dc.sigma_small = model.config.extra.value("sigma_small", true);
-  if (opt.steps > 0 && opt.steps != dc.steps) dc.respacing = std::to_string(opt.steps);
-  GaussianDiffusion diffusion(dc);
+  GaussianDiffusion diffusion(model_diffusion(model, opt.steps));
   // Without text the edit is unconditional: guidance 0 is the unconditional model alone.
   GuidedDenoiser guided(model, text, std::vector<float>(B, opt.text.empty() ? 0.0f : opt.guidance), lengths);
   InpaintedDenoiser inpainted(guided, known, mask);

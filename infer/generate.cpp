@@ -10,6 +10,15 @@
 
 namespace pm::infer {
 
+DiffusionConfig model_diffusion(const nn::Mdm& model, int64_t steps) {
+  DiffusionConfig dc;
+  dc.steps = model.config.extra.value("diffusion_steps", int64_t{1000});
+  dc.schedule = model.config.extra.value("noise_schedule", std::string("cosine"));
+  dc.sigma_small = model.config.extra.value("sigma_small", true);
+  if (steps > 0 && steps != dc.steps) dc.respacing = std::to_string(steps);
+  return dc;
+}
+
 std::pair<Tensor, Tensor> model_normalization(const nn::Mdm& model) {
   const auto& n = model.config.extra.value("normalization", nlohmann::json());
   PM_CHECK(n.is_object() && n.contains("mean") && n.contains("std"),
@@ -46,12 +55,7 @@ data::MotionFile generate(const nn::Mdm& model, const GenerateOptions& opt, std:
 
   NoGradGuard no_grad;
   Tensor text = model.encode_text(row_texts, unknown);  // once per prompt, not per step
-  DiffusionConfig dc;
-  dc.steps = model.config.extra.value("diffusion_steps", int64_t{1000});
-  dc.schedule = model.config.extra.value("noise_schedule", std::string("cosine"));
-  dc.sigma_small = model.config.extra.value("sigma_small", true);
-  if (opt.steps > 0 && opt.steps != dc.steps) dc.respacing = std::to_string(opt.steps);
-  GaussianDiffusion diffusion(dc);
+  GaussianDiffusion diffusion(model_diffusion(model, opt.steps));
   GuidedDenoiser denoiser(model, text, std::vector<float>(B, opt.guidance), lengths);
   Generator gen(opt.seed);
   SampleOptions so;

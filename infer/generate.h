@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "data/motion_file.h"
+#include "infer/diffusion.h"
 #include "nn/mdm.h"
 #include "tensor/progress.h"
 
@@ -22,6 +23,10 @@ struct GenerateOptions {
   uint64_t seed = 0;
   ProgressFn progress;
 };
+
+// The diffusion process a model was trained with (its config's diffusion_steps, noise_schedule,
+// sigma_small), respaced to `steps` for sampling (0 or the full count: no respacing).
+DiffusionConfig model_diffusion(const nn::Mdm& model, int64_t steps);
 
 // The model's normalisation (config "normalization": {"mean": [F], "std": [F]}).
 std::pair<Tensor, Tensor> model_normalization(const nn::Mdm& model);

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 
 #include <omp.h>
 
@@ -11,6 +12,8 @@ namespace pm {
 
 void set_num_threads(int n);
 int num_threads();
+// The CPU's model name (/proc/cpuinfo), for reports and benchmark context.
+std::string cpu_model();
 
 // Calls f(begin, end) on disjoint chunks covering [0, n). Chunks hold at least `grain` items, and
 // a range smaller than 2 * grain runs on the calling thread.

@@ -11,22 +11,15 @@
 #include "data/motion_file.h"
 #include "data/npy.h"
 #include "support/synthetic_motion.h"
+#include "support/temp_dir.h"
 
 namespace pm {
 namespace {
 
 namespace fs = std::filesystem;
 
-class Cli : public ::testing::Test {
+class Cli : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("pm_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string path(const std::string& n) const { return (dir_ / n).string(); }
   // Runs priormdm with `args`; returns the exit status and fills `out` with stdout and stderr.
   int run(const std::string& args, std::string& out) const {
     const std::string log = path("log.txt");
@@ -35,7 +28,6 @@ class Cli : public ::testing::Test {
     out.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
     return rc;
   }
-  fs::path dir_;
 };
 
 TEST_F(Cli, ExportWritesBvhNpyAndHtml) {

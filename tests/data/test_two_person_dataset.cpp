@@ -16,6 +16,7 @@
 #include "data/skeleton.h"
 #include "data/two_person_dataset.h"
 #include "support/expect.h"
+#include "support/temp_dir.h"
 
 namespace pm::data {
 namespace {
@@ -25,15 +26,7 @@ using pm::testing::expect_error;
 
 constexpr int64_t F = kFeatures;
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    std::string tmpl = (fs::temp_directory_path() / "pm_2p_XXXXXX").string();
-    PM_CHECK(mkdtemp(tmpl.data()) != nullptr, "mkdtemp failed for ", tmpl);
-    path = tmpl;
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+using pm::testing::TempDir;
 
 void write_text(const fs::path& p, const std::string& s) {
   fs::create_directories(p.parent_path());

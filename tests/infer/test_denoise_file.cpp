@@ -13,6 +13,7 @@
 
 #include "infer/denoise_file.h"
 #include "nn/mdm.h"
+#include "support/temp_dir.h"
 #include "tensor/hdf5.h"
 
 namespace pm {
@@ -20,13 +21,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class DenoiseFile : public ::testing::Test {
+class DenoiseFile : public testing::TempDirTest {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("pm_denoise_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
-    fs::create_directories(dir_);
     h5::File fx = h5::File::open(std::string(PM_SOURCE_DIR) + "/tests/parity/fixtures.h5");
     nn::Checkpoint ck;
     ck.config = nlohmann::json::parse(fx.get_attr<std::string>("/mdm", "config"));
@@ -42,8 +39,6 @@ class DenoiseFile : public ::testing::Test {
     in.write_uint8("/uncond", u.values, u.shape);
     in.close();
   }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
   static double normwise(const Tensor& a, const Tensor& b) {
     double e = 0, r = 1e-30;
     for (int64_t i = 0; i < a.numel(); ++i) {
@@ -52,7 +47,6 @@ class DenoiseFile : public ::testing::Test {
     }
     return e / r;
   }
-  fs::path dir_;
   std::string ckpt_;
   Tensor want_;
 };

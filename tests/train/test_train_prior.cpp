@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include "support/expect.h"
+#include "support/temp_dir.h"
 #include "support/tiny_corpus.h"
 #include "train/train_prior.h"
 
@@ -16,19 +17,13 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class TrainPrior : public ::testing::Test {
+class TrainPrior : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("pm_train_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
-    testing::write_tiny_corpus((dir_ / "data").string(), 12);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  void SetUp() override { testing::write_tiny_corpus(path("data"), 12); }
   train::PriorTrainOptions options(const std::string& name, int64_t steps) const {
     train::PriorTrainOptions o;
-    o.data = (dir_ / "data").string();
-    o.out = (dir_ / name).string();
+    o.data = path("data");
+    o.out = path(name);
     o.model.latent_dim = 32, o.model.layers = 2, o.model.heads = 2, o.model.ff_size = 48, o.model.clip_dim = 16;
     o.batch = 4;
     o.steps = steps;
@@ -37,7 +32,6 @@ class TrainPrior : public ::testing::Test {
     o.seed = 11;
     return o;
   }
-  fs::path dir_;
 };
 
 TEST_F(TrainPrior, LossFalls) {
@@ -99,7 +93,7 @@ TEST_F(TrainPrior, CheckpointHoldsConfigVocabularyAndOptimizer) {
 
 TEST_F(TrainPrior, BadInputFailsClearly) {
   train::PriorTrainOptions o = options("m.h5", 5);
-  o.data = (dir_ / "nowhere").string();
+  o.data = path("nowhere");
   testing::expect_error([&] { train::train_prior(o); }, {"nowhere"});
   o = options("m.h5", 5);
   o.batch = 100;
