@@ -11,6 +11,7 @@
 #include "data/motion_file.h"
 #include "data/skeleton.h"
 #include "support/expect.h"
+#include "support/temp_dir.h"
 #include "support/synthetic_motion.h"
 #include "tensor/hdf5.h"
 
@@ -20,20 +21,8 @@ namespace {
 namespace fs = std::filesystem;
 using pm::testing::expect_error;
 
-class MotionFileTest : public ::testing::Test {
+class MotionFileTest : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("pm_mf_" + std::string(info->name()) + "_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
 };
 
 bool same(const Tensor& a, const Tensor& b) {
@@ -126,7 +115,7 @@ TEST_F(MotionFileTest, WritesAtomicallyAndKeepsTheOldFileOnError) {
   expect_error([&] { write_motion_file(path("m.h5"), bad); }, {"lengths in [1, 12]", "lengths[1] = 13"});
   EXPECT_EQ(read_motion_file(path("m.h5")).lengths, good.lengths);
   int files = 0;
-  for (const auto& e : fs::directory_iterator(dir_)) files += e.is_regular_file();
+  for (const auto& e : fs::directory_iterator(dir())) files += e.is_regular_file();
   EXPECT_EQ(files, 1) << "no temporary file may be left behind";
 }
 

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "support/expect.h"
+#include "support/temp_dir.h"
 #include "nn/checkpoint.h"
 #include "tensor/hdf5.h"
 #include "tensor/random.h"
@@ -26,27 +27,15 @@ using testing::error_of;
 namespace fs = std::filesystem;
 using nn::Checkpoint;
 
-class CheckpointIO : public ::testing::Test {
+class CheckpointIO : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("pm_ckpt_" + std::string(info->name()) + "_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
   // Everything in the scratch directory, to prove a save left no temporaries behind.
   std::vector<std::string> entries() const {
     std::vector<std::string> out;
-    for (const auto& e : fs::directory_iterator(dir_)) out.push_back(e.path().filename().string());
+    for (const auto& e : fs::directory_iterator(dir())) out.push_back(e.path().filename().string());
     std::sort(out.begin(), out.end());
     return out;
   }
-  fs::path dir_;
 };
 
 

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "support/expect.h"
+#include "support/temp_dir.h"
 #include "tensor/hdf5.h"
 #include "tensor/random.h"
 #include "tensor/tensor.h"
@@ -32,21 +33,9 @@ using testing::expect_error;
 namespace fs = std::filesystem;
 using h5::File;
 
-// Per-test scratch directory, unique by test name and pid, removed afterwards.
-class H5 : public ::testing::Test {
+// Each test gets its own scratch directory (support/temp_dir.h).
+class H5 : public testing::TempDirTest {
  protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() / ("pm_h5_" + std::string(info->name()) + "_" + std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
-  std::string path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
 };
 
 
