@@ -40,7 +40,7 @@ data::MotionFile generate(const nn::Mdm& model, const GenerateOptions& opt, std:
   const int64_t max_frames = model.config.extra.value("max_frames", int64_t{data::kMaxFrames});
   for (int64_t f : opt.frames)
     PM_CHECK(f >= 1 && f <= max_frames, "generate: a length of ", f, " frames is outside this model's range [1, ",
-             max_frames, "] (", max_frames / data::kFps, " s at ", data::kFps, " fps)");
+             max_frames, "] (", static_cast<double>(max_frames) / data::kFps, " s at ", data::kFps, " fps)");
   const auto [mean, std] = model_normalization(model);
 
   std::vector<std::string> row_texts;
