@@ -16,8 +16,8 @@
 
 namespace pm::cli {
 
-// Where the built-in prior is shipped, relative to the source tree (and so to the binary's build).
 std::string default_model_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/prior.h5"; }
+std::string default_evaluator_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/evaluator.h5"; }
 
 void add_generate(CLI::App& app) {
   struct Opts {

@@ -1,4 +1,4 @@
-// Subcommands that inspect or convert: info, denoise (the parity harness), export.
+// Subcommands that inspect or convert: info, denoise (the parity harness), export, pack.
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -9,6 +9,7 @@
 #include "data/export_npy.h"
 #include "data/motion_file.h"
 #include "infer/denoise_file.h"
+#include "nn/checkpoint.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
 
@@ -69,6 +70,32 @@ void add_export(CLI::App& app) {
       data::write_html(o->html, mf);
       std::printf("wrote %s\n", o->html.c_str());
     }
+  });
+}
+
+void add_pack(CLI::App& app) {
+  struct Opts {
+    std::string in, out;
+    int64_t sampling_steps = -1;
+    int deflate = 6;
+  };
+  auto o = std::make_shared<Opts>();
+  auto* cmd = app.add_subcommand("pack", "Make a training checkpoint shippable: weights and config only (no optimizer "
+                                         "state), deflate-compressed, optionally with a default sampling-step count");
+  cmd->add_option("input", o->in, "Checkpoint (.h5)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("output", o->out, "Checkpoint to write (.h5)")->required();
+  cmd->add_option("--sampling-steps", o->sampling_steps, "Store this default for `--steps 0` (the sampling commands' "
+                                                         "default)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--deflate", o->deflate, "Deflate level 0..9")->capture_default_str()->check(CLI::Range(0, 9));
+  cmd->callback([o] {
+    nn::Checkpoint ck = nn::load_checkpoint(o->in);
+    ck.optimizer.clear();
+    ck.deflate = o->deflate;
+    if (o->sampling_steps >= 0) ck.config["sampling_steps"] = o->sampling_steps;
+    nn::save_checkpoint(o->out, ck);
+    std::printf("wrote %s (%zu tensors, step %lld)\n", o->out.c_str(), ck.state_dict.size(),
+                static_cast<long long>(ck.step));
   });
 }
 

@@ -1,11 +1,13 @@
 // `priormdm train prior`: train an MDM prior (with the built-in text encoder) on a HumanML3D-layout
-// folder, with a progress bar, atomic checkpoints and exact resume.
+// folder, with a progress bar, atomic checkpoints and exact resume; `priormdm train classifier`:
+// the evaluator's motion classifier on a corpus's action families (families.txt).
 #include <cstdio>
 #include <memory>
 #include <string>
 
 #include "cli/commands.h"
 #include "cli/progress.h"
+#include "train/train_classifier.h"
 #include "train/train_prior.h"
 
 namespace pm::cli {
@@ -45,6 +47,27 @@ void add_train(CLI::App& app) {
     bar.finish();
     std::printf("wrote %s at step %lld (loss %.4f); loss log %s.loss.csv\n", o->out.c_str(),
                 static_cast<long long>(r.step), r.loss, o->out.c_str());
+  });
+
+  auto c = std::make_shared<train::ClassifierTrainOptions>();
+  auto* cls = train->add_subcommand("classifier", "Train the evaluator's motion classifier on a corpus's action families");
+  cls->add_option("--data", c->data, "Corpus folder with families.txt (from `priormdm dataset synth`)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  cls->add_option("--out", c->out, "Checkpoint to write (.h5)")->required();
+  cls->add_option("--steps", c->steps, "Training steps")->capture_default_str()->check(CLI::PositiveNumber);
+  cls->add_option("--batch", c->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  cls->add_option("--lr", c->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  cls->add_option("--seed", c->seed, "Seed of every random draw")->capture_default_str();
+  cls->add_option("--width", c->model.width, "Transformer width")->capture_default_str()->check(CLI::PositiveNumber);
+  cls->add_option("--layers", c->model.layers, "Transformer layers")->capture_default_str()->check(CLI::PositiveNumber);
+  cls->callback([c] {
+    c->save_every = c->steps;
+    Progress bar("train");
+    c->progress = bar.callback();
+    const train::ClassifierResult r = train::train_classifier(*c);
+    bar.finish();
+    std::printf("wrote %s (loss %.4f, validation accuracy %.1f %%)\n", c->out.c_str(), r.loss, 100 * r.val_accuracy);
   });
 }
 

@@ -22,9 +22,11 @@ int main(int argc, char** argv) {
   pm::cli::add_dataset(app);
   pm::cli::add_denoise(app);
   pm::cli::add_export(app);
+  pm::cli::add_pack(app);
   pm::cli::add_train(app);
   pm::cli::add_generate(app);
   pm::cli::add_edit(app);
+  pm::cli::add_eval(app);
   app.require_subcommand(0, 1);
   try {
     app.parse(argc, argv);

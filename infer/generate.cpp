@@ -15,6 +15,9 @@ DiffusionConfig model_diffusion(const nn::Mdm& model, int64_t steps) {
   dc.steps = model.config.extra.value("diffusion_steps", int64_t{1000});
   dc.schedule = model.config.extra.value("noise_schedule", std::string("cosine"));
   dc.sigma_small = model.config.extra.value("sigma_small", true);
+  if (steps == 0) steps = model.config.extra.value("sampling_steps", int64_t{0});
+  PM_CHECK(steps >= 0 && steps <= dc.steps, "sampling: ", steps, " steps requested, but the model's process has ",
+           dc.steps);
   if (steps > 0 && steps != dc.steps) dc.respacing = std::to_string(steps);
   return dc;
 }

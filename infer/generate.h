@@ -19,13 +19,14 @@ struct GenerateOptions {
   std::vector<int64_t> frames;  // one per text, or one for all
   int64_t samples = 1;          // per text
   float guidance = 2.5f;        // 1: the conditional model alone; 0: unconditional
-  int64_t steps = 0;            // respaced sampling steps; 0: the model's full process
+  int64_t steps = 0;            // respaced sampling steps; 0: the model's default (model_diffusion)
   uint64_t seed = 0;
   ProgressFn progress;
 };
 
 // The diffusion process a model was trained with (its config's diffusion_steps, noise_schedule,
-// sigma_small), respaced to `steps` for sampling (0 or the full count: no respacing).
+// sigma_small), respaced to `steps` for sampling. `steps` 0 takes the config's "sampling_steps"
+// (the built-in prior ships with 100) and, without one, the full process (as the original samples).
 DiffusionConfig model_diffusion(const nn::Mdm& model, int64_t steps);
 
 // The model's normalisation (config "normalization": {"mean": [F], "std": [F]}).

@@ -78,6 +78,7 @@ void save_checkpoint(const std::string& path, const Checkpoint& ckpt) {
   try {
     {
       h5::File f = h5::File::create(tmp);
+      f.set_deflate(ckpt.deflate);
       write_tensors(f, kStateDict, ckpt.state_dict);
       if (!ckpt.optimizer.empty()) write_tensors(f, kOptimizer, ckpt.optimizer);
       f.set_attr("/", "config", ckpt.config.dump());

@@ -32,6 +32,7 @@ struct Checkpoint {
   nlohmann::json config = nlohmann::json::object();
   std::vector<std::pair<std::string, Tensor>> optimizer;  // empty: no /optimizer group is written
   int64_t step = -1;                                      // -1: no step attribute is written
+  int deflate = 0;  // writing only: 1..9 stores the float datasets deflate-compressed (0: plain)
 };
 
 // Atomic: writes `path + ".tmp.<pid>"` beside `path`, flushes, fsyncs, then renames it over `path`.

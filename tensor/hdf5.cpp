@@ -370,21 +370,35 @@ std::string File::dtype(const std::string& path) const {
   return type_name(inspect(path_, abs_path(path), ds.get()).type.get());
 }
 
-Handle File::create_dataset(const std::string& path_in, int64_t file_type, const Shape& shape) {
+void File::set_deflate(int level) {
+  PM_CHECK(level >= 0 && level <= 9, path_, ": deflate level must be 0..9, got ", level);
+  PM_CHECK(!level || H5Zfilter_avail(H5Z_FILTER_DEFLATE) > 0, path_, ": this HDF5 library has no deflate filter");
+  deflate_ = level;
+}
+
+Handle File::create_dataset(const std::string& path_in, int64_t file_type, const Shape& shape, bool compress) {
   const std::string path = abs_path(path_in);
   require_writable("write dataset", path);
   PM_CHECK(path != "/", path_, ": cannot write a dataset at the root path /");
   PM_CHECK(!exists(path), path_, ": cannot write dataset ", path, ": it already exists");
   create_group(parent_of(path));
   Handle space = make_space(shape);
-  return Handle(ok(H5Dcreate2(id(), path.c_str(), file_type, space.get(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+  Handle dcpl(ok(H5Pcreate(H5P_DATASET_CREATE), path_, ": H5Pcreate failed"), H5Pclose);
+  if (compress && deflate_ > 0 && shape.ndim() > 0 && shape.numel() >= 1024) {
+    std::vector<hsize_t> chunk(static_cast<size_t>(shape.ndim()));
+    for (int i = 0; i < shape.ndim(); ++i) chunk[static_cast<size_t>(i)] = static_cast<hsize_t>(shape[i]);
+    ok(H5Pset_chunk(dcpl.get(), shape.ndim(), chunk.data()), path_, ": cannot chunk dataset ", path);
+    ok(H5Pset_shuffle(dcpl.get()), path_, ": cannot set the shuffle filter on ", path);
+    ok(H5Pset_deflate(dcpl.get(), static_cast<unsigned>(deflate_)), path_, ": cannot set deflate on ", path);
+  }
+  return Handle(ok(H5Dcreate2(id(), path.c_str(), file_type, space.get(), H5P_DEFAULT, dcpl.get(), H5P_DEFAULT),
                    path_, ": cannot create dataset ", path, " of shape ", shape),
                 H5Dclose);
 }
 
 void File::write(const std::string& path, const Tensor& t) {
   PM_CHECK(t.defined(), path_, ": cannot write dataset ", abs_path(path), ": the tensor is undefined");
-  Handle ds = create_dataset(path, H5T_IEEE_F32LE, t.shape());
+  Handle ds = create_dataset(path, H5T_IEEE_F32LE, t.shape(), /*compress=*/true);
   if (t.numel() > 0)
     ok(H5Dwrite(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()), path_,
        ": cannot write dataset ", abs_path(path));

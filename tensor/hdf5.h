@@ -1,7 +1,8 @@
 // pm::h5: a small RAII wrapper over the HDF5 C API, for the few things priormdm stores on disk
 // (checkpoints, motion files, parity fixtures): float32 / int64 / uint8 datasets of any rank, groups
 // addressed by path, and string / int64 / double / string-list attributes.
-// Not here: chunking, compression, partial reads, or any knowledge of what the files mean; the
+// Float datasets can be written deflate-compressed (File::set_deflate); readers need nothing extra.
+// Not here: chunked partial reads, or any knowledge of what the files mean; the
 // checkpoint layout lives in nn/checkpoint.h, the motion layout in data/.
 //
 // Every failing HDF5 call becomes a pm::Error that names the file, the object path, and what was
@@ -84,6 +85,10 @@ class File {
   std::vector<std::string> list(const std::string& group = "/") const;
   std::vector<std::string> list_groups(const std::string& group = "/") const;
 
+  // Float datasets written after this are stored with the byte-shuffle and deflate filters at
+  // `level` (1..9; 0: off, the default), as one chunk each. Only datasets of 1024 values or more.
+  void set_deflate(int level);
+
   // Datasets. Writers create missing parent groups and refuse to overwrite an existing object.
   Shape shape(const std::string& path) const;
   // The stored element type in words: "float32", "float64", "int64", "uint8", "string", ...
@@ -126,7 +131,7 @@ class File {
   Handle open_dataset(const std::string& path) const;
   Handle open_group(const std::string& path) const;
   Handle open_attr(const std::string& path, const std::string& name) const;
-  Handle create_dataset(const std::string& path, int64_t file_type, const Shape& shape);
+  Handle create_dataset(const std::string& path, int64_t file_type, const Shape& shape, bool compress = false);
   Handle create_attr(const std::string& path, const std::string& name, int64_t type, int64_t space);
   std::vector<std::string> list_of(const std::string& group, bool want_groups) const;
   std::string describe_missing(const std::string& path) const;
@@ -134,6 +139,7 @@ class File {
   std::string path_;
   Handle id_;
   bool writable_ = false;
+  int deflate_ = 0;
 };
 
 template <>

@@ -28,14 +28,14 @@ std::map<std::string, std::string> read_families(const std::string& path) {
   return out;
 }
 
-namespace {
-// The family of a dataset item: sub-clips are named <letter>_<id>.
 const std::string& family_of(const std::map<std::string, std::string>& fam, const std::string& name, const std::string& where) {
   auto it = fam.find(name);
   if (it == fam.end() && name.size() > 2 && name[1] == '_') it = fam.find(name.substr(2));
   PM_CHECK(it != fam.end(), where, ": clip ", name, " has no family");
   return it->second;
 }
+
+namespace {
 
 double accuracy(const nn::MotionClassifier& m, const data::HumanMLDataset& ds, const std::map<std::string, std::string>& fam,
                 const std::string& where) {
@@ -108,8 +108,9 @@ ClassifierResult train_classifier(const ClassifierTrainOptions& opt) {
   return r;
 }
 
-std::unique_ptr<nn::MotionClassifier> load_classifier(const std::string& path) {
+std::unique_ptr<nn::MotionClassifier> load_classifier(const std::string& path, nlohmann::json* config) {
   nn::Checkpoint ck = nn::load_checkpoint(path);
+  if (config) *config = ck.config;
   Generator init(0);
   auto m = std::make_unique<nn::MotionClassifier>(nn::ClassifierConfig::from_json(ck.config), init);
   m->load_state_dict(ck.state_dict, {}, path);

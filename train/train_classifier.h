@@ -14,6 +14,10 @@ namespace pm::train {
 
 // families.txt of a corpus folder: clip id -> family. Errors name the file and line.
 std::map<std::string, std::string> read_families(const std::string& path);
+// The family of a dataset item named `name` (a clip id, or <letter>_<id> for a sub-clip); throws
+// naming `where` (the families file) when the clip is not listed.
+const std::string& family_of(const std::map<std::string, std::string>& families, const std::string& name,
+                             const std::string& where);
 
 struct ClassifierTrainOptions {
   std::string data;   // corpus folder with families.txt
@@ -30,6 +34,8 @@ struct ClassifierResult {
 };
 
 ClassifierResult train_classifier(const ClassifierTrainOptions& opt);
-std::unique_ptr<nn::MotionClassifier> load_classifier(const std::string& path);
+// Loads a classifier checkpoint in eval mode; `config`, when given, receives the checkpoint's whole
+// config (with the "normalization" it was trained with).
+std::unique_ptr<nn::MotionClassifier> load_classifier(const std::string& path, nlohmann::json* config = nullptr);
 
 }  // namespace pm::train

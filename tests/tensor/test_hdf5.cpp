@@ -83,6 +83,36 @@ TEST_F(H5, FloatTensorsOfRanks0To5RoundTripBitExact) {
   EXPECT_TRUE(std::signbit(f.read_tensor("/special").data()[0]));
 }
 
+// Deflate: compressible data shrinks, every value comes back bit-exact, small datasets stay plain,
+// and a bad level is refused.
+TEST_F(H5, DeflateCompressesLargeFloatDatasetsLosslessly) {
+  Tensor smooth = Tensor::zeros(Shape{64, 256});
+  for (int64_t i = 0; i < smooth.numel(); ++i) smooth.data()[i] = static_cast<float>(i % 97) * 0.25f;
+  Generator g(3);
+  const Tensor noise = Tensor::randn(Shape{5000}, g);
+  const Tensor tiny = Tensor::from_vector(Shape{3}, {1.0f, -2.0f, 3.5f});
+  for (int level : {0, 6}) {
+    const std::string p = path("d" + std::to_string(level) + ".h5");
+    {
+      File f = File::create(p);
+      f.set_deflate(level);
+      f.write("/smooth", smooth);
+      f.write("/noise", noise);
+      f.write("/tiny", tiny);
+      f.write("/empty", Tensor::zeros(Shape{0, 4}));
+    }
+    File f = File::open(p);
+    EXPECT_TRUE(same_bits(f.read_tensor("/smooth"), smooth));
+    EXPECT_TRUE(same_bits(f.read_tensor("/noise"), noise));
+    EXPECT_TRUE(same_bits(f.read_tensor("/tiny"), tiny));
+    EXPECT_EQ(f.read_tensor("/empty").shape(), (Shape{0, 4}));
+  }
+  // 64 KiB of a 97-value cycle: deflate must do far better than half.
+  EXPECT_LT(fs::file_size(path("d6.h5")) * 2, fs::file_size(path("d0.h5")));
+  File f = File::create(path("bad.h5"));
+  expect_error([&] { f.set_deflate(10); }, {"deflate level must be 0..9, got 10"});
+}
+
 TEST_F(H5, Int64AndUint8RoundTrip) {
   const std::vector<int64_t> ints = {std::numeric_limits<int64_t>::min(), -1, 0, 196, 1LL << 40,
                                      std::numeric_limits<int64_t>::max()};

@@ -1,0 +1,140 @@
+// `eval prior` end to end on a small procedural corpus with a briefly trained evaluator and a
+// barely trained prior: the real row is the ceiling (its FID against itself is zero, its accuracy is
+// the evaluator's), an untrained prior scores clearly worse, the gates use the real row, and the
+// whole evaluation is deterministic.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "data/humanml_dataset.h"
+#include "data/motion_repr.h"
+#include "data/synth/corpus.h"
+#include "nn/mdm.h"
+#include "support/expect.h"
+#include "support/temp_dir.h"
+#include "train/eval_prior.h"
+#include "train/train_classifier.h"
+#include "train/train_prior.h"
+
+namespace pm {
+namespace {
+
+// One corpus, evaluator and prior for every test here (they take a few seconds to make).
+class EvalPrior : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new testing::TempDir();
+    data::synth::SynthOptions so;
+    so.out = dir_->file("corpus");
+    so.clips = 220;  // 10 per family; the test split holds about 15 % of them, with mirrors
+    data::synth::synthesize_corpus(so);
+    train::ClassifierTrainOptions c;
+    c.data = so.out;
+    c.out = dir_->file("clf.h5");
+    c.model.width = 32, c.model.layers = 1, c.model.heads = 2, c.model.ff = 48;
+    c.batch = 24, c.steps = 60, c.lr = 2e-3;
+    train::train_classifier(c);
+    train::PriorTrainOptions p;
+    p.data = so.out;
+    p.out = dir_->file("prior.h5");
+    p.model.latent_dim = 32, p.model.layers = 1, p.model.heads = 2, p.model.ff_size = 48, p.model.clip_dim = 16;
+    p.batch = 8, p.steps = 2, p.save_every = 2;
+    train::train_prior(p);
+  }
+  static void TearDownTestSuite() { delete dir_; }
+
+  static train::PriorEvalOptions options() {
+    train::PriorEvalOptions o;
+    o.data = dir_->file("corpus");
+    o.prompts = 12;
+    o.mm_prompts = 2, o.mm_repeats = 3, o.mm_pairs = 4;
+    o.diversity_pairs = 50;
+    o.steps = 4;
+    o.batch = 5;  // several sampling batches, the last one partial
+    o.seed = 3;
+    return o;
+  }
+  static testing::TempDir* dir_;
+};
+testing::TempDir* EvalPrior::dir_ = nullptr;
+
+TEST_F(EvalPrior, RealMotionsAgainstThemselvesHaveZeroFidAndTheEvaluatorsAccuracy) {
+  const train::Evaluator ev(dir_->file("clf.h5"));
+  data::HumanMLDataset test(dir_->file("corpus"), "test");
+  const auto fam = train::read_families(dir_->file("corpus") + "/families.txt");
+  Generator rng(1);
+  std::vector<int64_t> idx;
+  for (int64_t i = 0; i < test.size(); ++i) idx.push_back(i);
+  const auto b = test.sample_batch(idx, rng);
+  const Tensor raw = data::denormalize(b.motion, test.mean(), test.std_dev());
+  std::vector<int64_t> labels;
+  for (const auto& n : b.names) labels.push_back(ev.class_index(train::family_of(fam, n, "families.txt")));
+  const Tensor emb = ev.run(raw, b.lengths).embedding;
+  const train::SetScores s = train::score_set(ev, raw, b.lengths, labels, emb, 100, 0);
+  EXPECT_EQ(s.count, test.size());
+  // The same set twice: Fréchet distance zero up to the double-precision square root (|Σ| ~ 1).
+  EXPECT_NEAR(s.fid, 0.0, 1e-6);
+  // The accuracy is the classifier's top-1 on these motions, counted directly.
+  const auto pred = ev.run(raw, b.lengths).predicted;
+  int64_t correct = 0;
+  for (size_t i = 0; i < labels.size(); ++i) correct += pred[i] == labels[i];
+  EXPECT_DOUBLE_EQ(s.accuracy, static_cast<double>(correct) / static_cast<double>(labels.size()));
+  EXPECT_GT(s.accuracy, 3.0 / 22);  // a briefly trained evaluator still beats chance (1/22) clearly
+  EXPECT_GT(s.diversity, 0.0);
+  EXPECT_GE(s.foot_skating, 0.0);
+  EXPECT_LE(s.foot_skating, 1.0);
+}
+
+TEST_F(EvalPrior, AnUntrainedPriorScoresBelowTheRealCeilingAndTheGatesUseTheRealRow) {
+  const auto model = nn::load_mdm(dir_->file("prior.h5"));
+  model->eval();
+  const train::Evaluator ev(dir_->file("clf.h5"));
+  int64_t last_done = -1, last_total = 0;
+  train::PriorEvalOptions o = options();
+  o.progress = [&](int64_t done, int64_t total, const std::string&) {
+    EXPECT_GE(done, last_done);
+    last_done = done, last_total = total;
+  };
+  const train::PriorEvalResult r = train::evaluate_prior(*model, ev, o);
+  EXPECT_EQ(last_done, last_total);
+  EXPECT_EQ(r.real.count, 12);
+  EXPECT_EQ(r.generated.count, 12);
+  EXPECT_EQ(r.steps, 4);
+  EXPECT_EQ(r.real.multimodality, -1.0);
+  EXPECT_GT(r.generated.multimodality, 0.0);
+  // Two training steps give noise, far from every real motion in the evaluator's space.
+  EXPECT_GT(r.generated.fid, 2.0 * r.real.fid);
+  ASSERT_EQ(r.gates.size(), 3u);
+  EXPECT_EQ(r.gates[0].name, "accuracy");
+  EXPECT_DOUBLE_EQ(r.gates[0].limit, 0.8);
+  EXPECT_DOUBLE_EQ(r.gates[1].limit, 5.0 * r.real.fid);
+  EXPECT_FALSE(r.gates[1].passed());
+  EXPECT_DOUBLE_EQ(r.gates[2].limit, 1.5 * r.real.foot_skating);
+  const nlohmann::json j = r.to_json();
+  EXPECT_EQ(j["generated"]["count"], 12);
+  EXPECT_TRUE(j["real"]["multimodality"].is_null());
+  EXPECT_EQ(j["gates"].size(), 3u);
+  EXPECT_NE(r.table().find("generated"), std::string::npos);
+
+  // The same seed gives the same scores.
+  o.progress = nullptr;
+  const train::PriorEvalResult again = train::evaluate_prior(*model, ev, o);
+  nlohmann::json a = r.to_json(), b = again.to_json();
+  a.erase("sampling_seconds"), b.erase("sampling_seconds");
+  EXPECT_EQ(a.dump(), b.dump());
+}
+
+TEST_F(EvalPrior, BadOptionsFailClearly) {
+  const auto model = nn::load_mdm(dir_->file("prior.h5"));
+  const train::Evaluator ev(dir_->file("clf.h5"));
+  train::PriorEvalOptions o = options();
+  o.prompts = 100000;
+  testing::expect_error([&] { train::evaluate_prior(*model, ev, o); }, {"test items", "100000 prompts need at least"});
+  o = options();
+  o.mm_repeats = 1;
+  testing::expect_error([&] { train::evaluate_prior(*model, ev, o); }, {"at least 2 repeats"});
+  testing::expect_error([&] { train::Evaluator bad(dir_->file("prior.h5")); }, {"classifier config: expected"});
+}
+
+}  // namespace
+}  // namespace pm
