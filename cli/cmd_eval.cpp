@@ -13,14 +13,6 @@
 namespace pm::cli {
 
 namespace {
-std::unique_ptr<nn::Mdm> load_model_or_explain(const std::string& path) {
-  if (!std::filesystem::exists(path))
-    throw Error("no model at " + path + (path == default_model_path() ? " (the built-in prior is missing from this checkout)" : ""));
-  auto model = nn::load_mdm(path);
-  model->eval();
-  return model;
-}
-
 std::unique_ptr<train::Evaluator> load_evaluator_or_explain(const std::string& path) {
   if (!std::filesystem::exists(path))
     throw Error("no evaluator at " + path + "; train one with `priormdm train classifier --data DIR --out " + path + "`");
@@ -64,17 +56,13 @@ void add_eval(CLI::App& app) {
   prior->add_option("--seed", o->e.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
   prior->add_option("--json", o->json, "Also write the scores as JSON here");
   prior->callback([o] {
-    const auto model = load_model_or_explain(o->model);
+    const auto model = load_prior(o->model);
     const auto evaluator = load_evaluator_or_explain(o->classifier);
     Progress bar("eval");
     o->e.progress = bar.callback();
     const train::PriorEvalResult r = train::evaluate_prior(*model, *evaluator, o->e);
     bar.finish();
-    if (!r.unknown_words.empty()) {
-      std::string w;
-      for (const auto& x : r.unknown_words) w += (w.empty() ? "'" : ", '") + x + "'";
-      std::fprintf(stderr, "warning: prompt words not in the model's vocabulary (encoded as unknown): %s\n", w.c_str());
-    }
+    warn_unknown_words(r.unknown_words);
     std::printf("%s", r.table().c_str());
     nlohmann::json j = r.to_json();
     j["model"] = o->model, j["classifier"] = o->classifier, j["data"] = o->e.data;

@@ -19,13 +19,46 @@ namespace pm::cli {
 std::string default_model_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/prior.h5"; }
 std::string default_evaluator_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/evaluator.h5"; }
 
+std::unique_ptr<nn::Mdm> load_prior(const std::string& path) {
+  if (!std::filesystem::exists(path))
+    throw Error("no model at " + path +
+                (path == default_model_path() ? " (the built-in prior is missing from this checkout)" : ""));
+  std::unique_ptr<nn::Mdm> model = nn::load_mdm(path);
+  model->eval();
+  return model;
+}
+
+void warn_unknown_words(const std::vector<std::string>& unknown) {
+  if (unknown.empty()) return;
+  std::string words;
+  for (const auto& w : unknown) words += (words.empty() ? "'" : ", '") + w + "'";
+  std::fprintf(stderr, "warning: words not in the model's vocabulary (encoded as unknown): %s\n", words.c_str());
+}
+
+void write_outputs(const data::MotionFile& mf, const MotionOutputs& out) {
+  data::write_motion_file(out.out, mf);
+  std::printf("wrote %s\n", out.out.c_str());
+  if (!out.html.empty()) data::write_html(out.html, mf), std::printf("wrote %s\n", out.html.c_str());
+  if (!out.npy.empty()) data::export_npy(mf, out.npy), std::printf("wrote %s\n", out.npy.c_str());
+  if (!out.bvh.empty())
+    for (const auto& f : data::export_bvh(mf, out.bvh)) std::printf("wrote %s\n", f.c_str());
+}
+
+void add_output_options(CLI::App* cmd, MotionOutputs& out) {
+  cmd->add_option("--out", out.out, "Motion file to write (.h5)")->required();
+  cmd->add_option("--html", out.html, "Also write the HTML viewer here");
+  cmd->add_option("--bvh", out.bvh, "Also write BVH files (name_s00.bvh, ...)");
+  cmd->add_option("--npy", out.npy, "Also write joints as .npy");
+}
+
 void add_generate(CLI::App& app) {
   struct Opts {
     infer::GenerateOptions g;
     std::vector<std::string> texts;
     double seconds = 0;
     int64_t frames = 0;
-    std::string model = default_model_path(), out, html, bvh, npy;
+    std::string model = default_model_path();
+    MotionOutputs out;
   };
   auto o = std::make_shared<Opts>();
   auto* cmd = app.add_subcommand("generate", "Text to motion with a prior (the built-in one by default)");
@@ -37,16 +70,9 @@ void add_generate(CLI::App& app) {
   cmd->add_option("--steps", o->g.steps, "Sampling steps (respaced; 0: the model's full process)")->capture_default_str();
   cmd->add_option("--guidance", o->g.guidance, "Classifier-free guidance scale")->capture_default_str();
   cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
-  cmd->add_option("--out", o->out, "Motion file to write (.h5)")->required();
-  cmd->add_option("--html", o->html, "Also write the HTML viewer here");
-  cmd->add_option("--bvh", o->bvh, "Also write BVH files (name_s00.bvh, ...)");
-  cmd->add_option("--npy", o->npy, "Also write joints as .npy");
+  add_output_options(cmd, o->out);
   cmd->callback([o] {
-    if (!std::filesystem::exists(o->model))
-      throw Error("generate: no model at " + o->model +
-                  (o->model == default_model_path() ? " (the built-in prior is not shipped yet: pass --model CKPT.h5)" : ""));
-    const std::unique_ptr<nn::Mdm> model = nn::load_mdm(o->model);
-    model->eval();
+    const std::unique_ptr<nn::Mdm> model = load_prior(o->model);
     o->g.texts = o->texts;
     const int64_t frames = o->frames > 0 ? o->frames : static_cast<int64_t>(std::lround((o->seconds > 0 ? o->seconds : 6.0) * 20));
     o->g.frames = {frames};
@@ -55,17 +81,8 @@ void add_generate(CLI::App& app) {
     std::vector<std::string> unknown;
     data::MotionFile mf = infer::generate(*model, o->g, &unknown);
     bar.finish();
-    if (!unknown.empty()) {
-      std::string words;
-      for (const auto& w : unknown) words += (words.empty() ? "'" : ", '") + w + "'";
-      std::fprintf(stderr, "warning: words not in the model's vocabulary (encoded as unknown): %s\n", words.c_str());
-    }
-    data::write_motion_file(o->out, mf);
-    std::printf("wrote %s\n", o->out.c_str());
-    if (!o->html.empty()) data::write_html(o->html, mf), std::printf("wrote %s\n", o->html.c_str());
-    if (!o->npy.empty()) data::export_npy(mf, o->npy), std::printf("wrote %s\n", o->npy.c_str());
-    if (!o->bvh.empty())
-      for (const auto& f : data::export_bvh(mf, o->bvh)) std::printf("wrote %s\n", f.c_str());
+    warn_unknown_words(unknown);
+    write_outputs(mf, o->out);
   });
 }
 
@@ -86,17 +103,13 @@ void add_edit(CLI::App& app) {
   cmd->add_option("--prefix-frames", o->e.mask.prefix_length, "Frames kept by prefix")->capture_default_str();
   cmd->add_option("--samples", o->e.samples, "Samples per input motion")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o->e.seed, "Random seed")->capture_default_str();
-  cmd->add_option("--steps", o->e.steps, "Sampling steps (respaced; 0: the full process)")->capture_default_str();
+  cmd->add_option("--steps", o->e.steps, "Sampling steps (respaced; 0: the model's default)")->capture_default_str();
   cmd->add_option("--guidance", o->e.guidance, "Classifier-free guidance scale (with --text)")->capture_default_str();
   cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
   cmd->add_option("--out", o->out, "Motion file to write (.h5)")->required();
   cmd->add_option("--html", o->html, "Also write the HTML viewer here");
   cmd->callback([o] {
-    if (!std::filesystem::exists(o->model))
-      throw Error("edit: no model at " + o->model +
-                  (o->model == default_model_path() ? " (the built-in prior is not shipped yet: pass --model CKPT.h5)" : ""));
-    const std::unique_ptr<nn::Mdm> model = nn::load_mdm(o->model);
-    model->eval();
+    const std::unique_ptr<nn::Mdm> model = load_prior(o->model);
     Progress bar("editing");
     o->e.progress = bar.callback();
     data::MotionFile mf = infer::edit(*model, data::read_motion_file(o->in), o->e);

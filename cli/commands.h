@@ -4,7 +4,12 @@
 
 #include <CLI/CLI.hpp>
 
+#include <memory>
 #include <string>
+#include <vector>
+
+#include "data/motion_file.h"
+#include "nn/mdm.h"
 
 namespace pm::cli {
 
@@ -18,8 +23,23 @@ void add_generate(CLI::App& app);
 void add_edit(CLI::App& app);
 void add_eval(CLI::App& app);
 
+void add_double_take(CLI::App& app);
+
 // Where the built-in prior and the evaluator's classifier are shipped, in the source tree.
 std::string default_model_path();
 std::string default_evaluator_path();
+
+// Loads a prior in eval mode; a missing file gets an error that says so (and, for the default path,
+// that the checkout lacks the built-in prior).
+std::unique_ptr<nn::Mdm> load_prior(const std::string& path);
+// Prints the prompt words that the model's vocabulary lacks, by name, to stderr.
+void warn_unknown_words(const std::vector<std::string>& unknown);
+
+// --out (required), --html, --bvh, --npy of the sampling commands.
+struct MotionOutputs {
+  std::string out, html, bvh, npy;
+};
+void add_output_options(CLI::App* cmd, MotionOutputs& out);
+void write_outputs(const data::MotionFile& mf, const MotionOutputs& out);
 
 }  // namespace pm::cli

@@ -1,6 +1,8 @@
 // Denoiser wrappers and the sampling loop (see sampler.h).
 #include "infer/sampler.h"
 
+#include <cstring>
+
 #include "tensor/ops.h"
 
 namespace pm::infer {
@@ -63,6 +65,29 @@ InpaintedDenoiser::InpaintedDenoiser(Denoiser& inner, Tensor known, Tensor mask)
 
 Tensor InpaintedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
   return blend_known(inner_.predict_x0(x_t, t), known_, mask_);
+}
+
+ChunkedDenoiser::ChunkedDenoiser(std::vector<std::unique_ptr<Denoiser>> parts, std::vector<int64_t> starts)
+    : parts_(std::move(parts)), starts_(std::move(starts)) {
+  PM_CHECK(!parts_.empty() && starts_.size() == parts_.size() + 1 && starts_[0] == 0,
+           "ChunkedDenoiser: expected one start per part plus the batch size, from 0");
+  for (size_t k = 0; k + 1 < starts_.size(); ++k)
+    PM_CHECK(starts_[k] < starts_[k + 1], "ChunkedDenoiser: row starts must increase, got ", starts_[k], " then ",
+             starts_[k + 1]);
+}
+
+Tensor ChunkedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
+  const int64_t B = x_t.size(0);
+  PM_CHECK(B == starts_.back(), "ChunkedDenoiser: expected ", starts_.back(), " rows, got ", B);
+  if (parts_.size() == 1) return parts_[0]->predict_x0(x_t, t);
+  Tensor out = Tensor::zeros(x_t.shape());
+  const int64_t row = x_t.numel() / B;
+  for (size_t k = 0; k < parts_.size(); ++k) {
+    const int64_t a = starts_[k], n = starts_[k + 1] - a;
+    const Tensor part = parts_[k]->predict_x0(x_t.narrow(0, a, n), std::vector<int64_t>(t.begin() + a, t.begin() + a + n));
+    std::memcpy(out.data() + a * row, part.data(), static_cast<size_t>(n * row) * sizeof(float));
+  }
+  return out;
 }
 
 Tensor sample(const GaussianDiffusion& diffusion, Denoiser& denoiser, const Shape& shape, const SampleOptions& opt) {

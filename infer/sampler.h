@@ -5,6 +5,7 @@
 #pragma once
 
 #include <functional>
+#include <memory>
 #include <vector>
 
 #include "infer/diffusion.h"
@@ -59,6 +60,19 @@ class InpaintedDenoiser : public Denoiser {
  private:
   Denoiser& inner_;
   Tensor known_, mask_;
+};
+
+// Row chunks: parts[k] denoises rows [starts[k], starts[k + 1]) of the batch, one forward each, so a
+// large batch runs in bounded memory. Each row's result depends on that row alone, so the output is
+// the same as one forward over the whole batch.
+class ChunkedDenoiser : public Denoiser {
+ public:
+  ChunkedDenoiser(std::vector<std::unique_ptr<Denoiser>> parts, std::vector<int64_t> starts);
+  Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) override;
+
+ private:
+  std::vector<std::unique_ptr<Denoiser>> parts_;
+  std::vector<int64_t> starts_;  // parts + 1 entries, the last the batch size
 };
 
 // x̂0·(1 − M) + known·M, with M broadcast from a suffix shape of x̂0's.

@@ -66,6 +66,28 @@ TEST_F(Cli, ErrorsGiveAMessageAndAStatus) {
   EXPECT_NE(out.find("nothing to do"), std::string::npos) << out;
   EXPECT_EQ(run("--help", out), 0);
   EXPECT_NE(out.find("denoise"), std::string::npos) << out;
+  for (const char* cmd : {"double-take", "eval", "pack", "train"}) EXPECT_NE(out.find(cmd), std::string::npos) << cmd;
+}
+
+// The sampling and evaluation commands refuse bad requests before any work, naming the problem.
+TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {
+  std::string out;
+  EXPECT_NE(run("double-take --model " + path("none.h5") + " --text walk --out " + path("o.h5"), out), 0);
+  EXPECT_NE(out.find("no model at"), std::string::npos) << out;
+  EXPECT_NE(run("double-take --text walk --text run --seconds 3 --seconds 4 --seconds 5 --out " + path("o.h5"), out), 0);
+  EXPECT_NE(out.find("one per --text (2), got 3"), std::string::npos) << out;
+  EXPECT_NE(run("double-take --out " + path("o.h5"), out), 0);
+  EXPECT_NE(out.find("--prompts FILE"), std::string::npos) << out;
+  std::ofstream(path("p.csv")) << "text,length\nwalk,80\nrun,\n";
+  EXPECT_NE(run("double-take --prompts " + path("p.csv") + " --out " + path("o.h5"), out), 0);
+  EXPECT_NE(out.find("p.csv:3"), std::string::npos) << out;
+  EXPECT_NE(run("double-take --text walk --first-take-only --second-take-only --out " + path("o.h5"), out), 0);
+  EXPECT_NE(out.find("exclude each other"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(path("o.h5")));
+  EXPECT_NE(run("eval prior --data " + dir().string() + " --classifier " + path("none.h5"), out), 0);
+  EXPECT_NE(out.find("no "), std::string::npos) << out;
+  EXPECT_NE(run("pack " + path("none.h5") + " " + path("o.h5"), out), 0);
+  EXPECT_FALSE(fs::exists(path("o.h5")));
 }
 
 }  // namespace

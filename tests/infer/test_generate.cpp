@@ -8,36 +8,14 @@
 #include "infer/edit.h"
 #include "infer/generate.h"
 #include "support/expect.h"
-#include "support/tiny_corpus.h"
-#include "train/train_prior.h"
+#include "support/tiny_prior.h"
 
 namespace pm {
 namespace {
 
 namespace fs = std::filesystem;
 
-class Generate : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = fs::temp_directory_path() / ("pm_generate_" + std::to_string(::getpid()));
-    testing::write_tiny_corpus((dir_ / "data").string(), 8);
-    train::PriorTrainOptions o;
-    o.data = (dir_ / "data").string();
-    o.out = (dir_ / "m.h5").string();
-    o.model.latent_dim = 32, o.model.layers = 2, o.model.heads = 2, o.model.ff_size = 48, o.model.clip_dim = 16;
-    o.batch = 4;
-    o.steps = 3;
-    train::train_prior(o);
-    model_ = nn::load_mdm(o.out).release();
-    model_->eval();
-  }
-  static void TearDownTestSuite() {
-    delete model_;
-    fs::remove_all(dir_);
-  }
-  static inline fs::path dir_;
-  static inline nn::Mdm* model_ = nullptr;
-};
+class Generate : public testing::TinyPriorSuite {};
 
 TEST_F(Generate, WritesJointsFeaturesLengthsAndTexts) {
   infer::GenerateOptions o;

@@ -1,0 +1,76 @@
+// DoubleTake (spec §4): sequential composition. A list of intervals, each with a prompt and a
+// length, becomes one continuous motion from a prior trained on short clips, with no training.
+//
+//   first take   all K intervals in one batch (K rows on a canvas of N = max length frames), each
+//                with its own text and CFG; after every denoising step each handshake of h frames is
+//                cross-faded between the suffix of interval i−1 and the prefix of interval i,
+//                τ = (1 − j/h)·x_{i−1}[L−h+j] + (j/h)·x_i[j], and written to both (§4.3).
+//   second take  one unconditional row per transition, [mid_i | handshake | mid_{i+1} | 0], started
+//                from q_sample at step (num_steps − 1 − skip) and inpainted with a soft mask (§4.4):
+//                the code's mask by default (handshake kept hard, ramps 0.85 → 0 and 0 → 0.85 over
+//                b frames beside it), or the paper's (ramps from m_hard down to m_soft, which also
+//                covers the handshake).
+//   stitch       interval 0 whole, then each interval without its first h frames (§4.4 step 7).
+//
+// Chunking: `max_rows` bounds the rows of one network forward. The noise is drawn for the whole
+// batch and each row's forward depends on that row alone, so any chunk size gives the same bits.
+//
+// Letters: K intervals, N canvas frames, F features, h handshake, b blend length.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "data/motion_file.h"
+#include "nn/mdm.h"
+#include "tensor/progress.h"
+
+namespace pm::infer {
+
+struct Interval {
+  std::string text;
+  int64_t frames = 0;  // including the handshakes shared with its neighbours
+};
+
+enum class SoftMask { kCode, kPaper };
+
+struct DoubleTakeOptions {
+  int64_t handshake = 20, blend = 10;
+  int64_t skip_steps = 100;  // of the model's full process; scaled when sampling is respaced
+  float guidance = 2.5f;     // first take only (the second take is unconditional)
+  bool first_take = true;    // false (--second-take-only): no handshake blending in the first take
+  bool second_take = true;   // false: --first-take-only
+  SoftMask mask = SoftMask::kCode;
+  float m_hard = 0.85f, m_soft = 0.0f;  // the ramp's ends (the paper's names; the code's values)
+  int64_t steps = 0;     // respaced sampling steps (0: the model's default)
+  int64_t max_rows = 0;  // rows per network forward (0: all); guided rows count twice
+  uint64_t seed = 0;
+  ProgressFn progress;
+};
+
+// The lengths DoubleTake uses: each clamped up to 2h + 2b + 10 (§4.2). Throws for lengths past the
+// model's maximum, fewer than one interval, or an empty prompt.
+std::vector<int64_t> double_take_lengths(const std::vector<Interval>& intervals, const DoubleTakeOptions& opt,
+                                         int64_t max_frames);
+
+// The first take's handshake cross-fade on rows x (K, N, F) with lengths len, in place (§4.3).
+void blend_handshakes(Tensor& x, const std::vector<int64_t>& len, int64_t h);
+
+// The second take's soft mask for one transition row of n2 frames whose handshake starts at m
+// (mask 1 = keep the first take's frame).
+std::vector<float> second_take_mask(int64_t n2, int64_t m, const DoubleTakeOptions& opt);
+
+// The whole motion: one sample of Σ len_i − (K−1)·h frames, with /segment (the interval of each
+// frame; a handshake belongs to the earlier interval) and /frame_kind (handshakes, and with the
+// second take the b re-generated frames on each side as blends); texts = the K prompts.
+data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& intervals, const DoubleTakeOptions& opt,
+                             std::vector<std::string>* unknown = nullptr);
+
+// Reads intervals from a prompt file in the original's formats: `.txt` (one prompt per line, each
+// `default_frames` long) or `.csv` (a `text,length` header, then one row per interval, the length in
+// frames including handshakes; texts may be double-quoted, with "" for a quote). Errors name the file
+// and the line.
+std::vector<Interval> read_prompt_file(const std::string& path, int64_t default_frames = 150);
+
+}  // namespace pm::infer

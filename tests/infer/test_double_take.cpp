@@ -1,0 +1,193 @@
+// DoubleTake with a tiny prior trained for a few steps: the handshake cross-fade and the soft masks
+// against the spec's numbers, the stitched layout (length, segments, frame kinds), that the second
+// take changes only the blend frames, chunk- and thread-invariance to the bit, and the prompt-file
+// formats with their errors.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+#include "infer/double_take.h"
+#include "support/expect.h"
+#include "support/tiny_prior.h"
+#include "tensor/parallel.h"
+
+namespace pm {
+namespace {
+
+namespace fs = std::filesystem;
+using infer::DoubleTakeOptions;
+using infer::Interval;
+
+class DoubleTake : public testing::TinyPriorSuite {
+ protected:
+  static DoubleTakeOptions options() {
+    DoubleTakeOptions o;
+    o.steps = 10;  // skip 100 of 1000 becomes 1 of 10
+    o.seed = 5;
+    return o;
+  }
+  static std::vector<Interval> intervals() {
+    return {{"a person walks", 90}, {"someone jumps around", 40}, {"a person waves", 100}, {"a person runs", 75}};
+  }
+};
+
+TEST_F(DoubleTake, HandshakeCrossFadeIsTheCodesLinearRamp) {
+  // Two rows of 6 frames, 1 feature: row 0 all 10, row 1 all 20, lengths 5 and 6, h = 4.
+  Tensor x = Tensor::zeros(Shape{2, 6, 1});
+  for (int t = 0; t < 6; ++t) x.data()[t] = 10, x.data()[6 + t] = 20;
+  infer::blend_handshakes(x, {5, 6}, 4);
+  // τ_j = (1 − j/4)·10 + (j/4)·20 over row 0's frames [1, 5) and row 1's [0, 4).
+  const float tau[4] = {10, 12.5f, 15, 17.5f};
+  for (int j = 0; j < 4; ++j) {
+    EXPECT_FLOAT_EQ(x.data()[1 + j], tau[j]);
+    EXPECT_FLOAT_EQ(x.data()[6 + j], tau[j]);
+  }
+  EXPECT_FLOAT_EQ(x.data()[0], 10);      // before the handshake: untouched
+  EXPECT_FLOAT_EQ(x.data()[5], 10);      // past row 0's length: untouched
+  EXPECT_FLOAT_EQ(x.data()[6 + 4], 20);  // after the handshake: untouched
+}
+
+TEST_F(DoubleTake, SoftMasksFollowTheCodeAndThePaper) {
+  DoubleTakeOptions o;
+  o.handshake = 20, o.blend = 10;
+  const std::vector<float> code = infer::second_take_mask(120, 50, o);
+  for (int k = 0; k < 10; ++k) {
+    EXPECT_NEAR(code[40 + k], 0.85 - 0.085 * k, 1e-6) << k;  // arange(0.85, 0, -0.085)
+    EXPECT_NEAR(code[70 + k], 0.085 * k, 1e-6) << k;         // arange(0, 0.85, 0.085)
+  }
+  for (int f = 50; f < 70; ++f) EXPECT_EQ(code[f], 1.0f);  // the handshake is kept hard
+  EXPECT_EQ(code[39], 1.0f);
+  EXPECT_EQ(code[80], 1.0f);
+  o.mask = infer::SoftMask::kPaper;
+  const std::vector<float> paper = infer::second_take_mask(120, 50, o);
+  for (int f = 50; f < 70; ++f) EXPECT_EQ(paper[f], 0.0f);  // M_soft on the handshake
+  EXPECT_NEAR(paper[40], 0.85 - 0.85 / 11, 1e-6);         // falling from M_hard ...
+  EXPECT_NEAR(paper[49], 0.85 - 0.85 * 10 / 11, 1e-6);    // ... towards M_soft
+  EXPECT_NEAR(paper[79], paper[40], 1e-6);                 // symmetric on the far side
+  EXPECT_EQ(paper[39], 1.0f);
+  o.blend = 1;  // the code skips the ramps for b < 2
+  o.mask = infer::SoftMask::kCode;
+  for (float v : infer::second_take_mask(120, 50, o)) EXPECT_EQ(v, 1.0f);
+}
+
+TEST_F(DoubleTake, StitchesIntervalsWithSegmentsAndFrameKinds) {
+  const DoubleTakeOptions o = options();
+  int64_t last = 0, total = 0;
+  DoubleTakeOptions p = o;
+  p.progress = [&](int64_t done, int64_t t, const std::string&) {
+    EXPECT_GE(done, last);
+    last = done, total = t;
+  };
+  const data::MotionFile mf = infer::double_take(*model_, intervals(), p);
+  // Lengths clamp up to 2h + 2b + 10 = 70: 90, 70, 100, 75; 335 − 3·20 frames.
+  EXPECT_EQ(infer::double_take_lengths(intervals(), o, 196), (std::vector<int64_t>{90, 70, 100, 75}));
+  EXPECT_EQ(mf.joints.shape(), (Shape{1, 275, 22, 3}));
+  EXPECT_EQ(mf.lengths, (std::vector<int64_t>{275}));
+  EXPECT_EQ(mf.texts.size(), 4u);
+  EXPECT_EQ(total, 10 + 9);  // the first take, then the second from step 8 of 10
+  EXPECT_EQ(last, total);
+  ASSERT_EQ(mf.segment.size(), 275u);
+  // Interval 0 owns [0, 90) (its trailing handshake included), 1 owns [90, 140), 2 [140, 220), 3 the rest.
+  EXPECT_EQ(mf.segment[89], 0);
+  EXPECT_EQ(mf.segment[90], 1);
+  EXPECT_EQ(mf.segment[139], 1);
+  EXPECT_EQ(mf.segment[140], 2);
+  EXPECT_EQ(mf.segment[274], 3);
+  int64_t hs = 0, blends = 0;
+  for (int64_t k : mf.frame_kind) hs += k == data::kFrameHandshake, blends += k == data::kFrameBlend;
+  EXPECT_EQ(hs, 3 * 20);
+  EXPECT_EQ(blends, 3 * 2 * 10);
+  EXPECT_EQ(mf.frame_kind[70], data::kFrameHandshake);  // [70, 90): the first handshake
+  EXPECT_EQ(mf.frame_kind[69], data::kFrameBlend);
+  EXPECT_EQ(mf.frame_kind[90], data::kFrameBlend);
+  EXPECT_EQ(mf.frame_kind[100], data::kFrameInterval);
+  data::validate_motion_file(mf);
+}
+
+TEST_F(DoubleTake, TheSecondTakeChangesOnlyTheBlendFrames) {
+  DoubleTakeOptions o = options();
+  const data::MotionFile full = infer::double_take(*model_, intervals(), o);
+  o.second_take = false;
+  const data::MotionFile first = infer::double_take(*model_, intervals(), o);
+  int64_t blends = 0;
+  for (int64_t k : first.frame_kind) blends += k == data::kFrameBlend;
+  EXPECT_EQ(blends, 0);
+  // Mask 1 keeps the first take's x̂0, and the last step returns x̂0 itself, so every frame but the
+  // blends (mask < 1) comes out as the first take made it (up to the float rounding of coef1_0).
+  const int64_t F = 263;
+  double changed_blend = 0;
+  for (int64_t f = 0; f < 275; ++f)
+    for (int64_t c = 0; c < F; ++c) {
+      const float a = full.features.data()[f * F + c], b = first.features.data()[f * F + c];
+      if (full.frame_kind[f] == data::kFrameBlend) changed_blend += std::abs(a - b);
+      else ASSERT_NEAR(a, b, 1e-5 * (1 + std::abs(b))) << "frame " << f << " feature " << c;
+    }
+  EXPECT_GT(changed_blend, 1.0);  // and the blends were re-generated
+}
+
+TEST_F(DoubleTake, ChunksAndThreadsGiveTheSameBits) {
+  DoubleTakeOptions o = options();
+  const std::vector<float> ref = infer::double_take(*model_, intervals(), o).features.to_vector();
+  for (int64_t rows : {1, 2, 3, 5}) {
+    o.max_rows = rows;
+    EXPECT_EQ(infer::double_take(*model_, intervals(), o).features.to_vector(), ref) << "max_rows " << rows;
+  }
+  const int threads = num_threads();
+  set_num_threads(1);
+  o.max_rows = 0;
+  const std::vector<float> one = infer::double_take(*model_, intervals(), o).features.to_vector();
+  set_num_threads(threads);
+  EXPECT_EQ(one, ref);
+}
+
+TEST_F(DoubleTake, OneIntervalAndBadRequests) {
+  const DoubleTakeOptions o = options();
+  const data::MotionFile one = infer::double_take(*model_, {{"a person walks", 80}}, o);
+  EXPECT_EQ(one.num_frames(), 80);
+  testing::expect_error([&] { infer::double_take(*model_, {}, o); }, {"at least one interval"});
+  testing::expect_error([&] { infer::double_take(*model_, {{"a person walks", 80}, {"  ", 80}}, o); },
+                        {"interval 2 has an empty prompt"});
+  testing::expect_error([&] { infer::double_take(*model_, {{"a person walks", 500}}, o); },
+                        {"interval 1", "500 frames", "[1, 196]"});
+  DoubleTakeOptions big = o;
+  big.handshake = 90;
+  testing::expect_error([&] { infer::double_take(*model_, {{"a person walks", 80}}, big); }, {"at least 210 frames"});
+}
+
+TEST_F(DoubleTake, PromptFilesInTheOriginalsFormats) {
+  const std::string txt = (dir_ / "p.txt").string(), csv = (dir_ / "p.csv").string();
+  std::ofstream(txt) << "a person walks\n  someone jumps  \n\n";
+  const auto a = infer::read_prompt_file(txt);
+  ASSERT_EQ(a.size(), 2u);
+  EXPECT_EQ(a[1].text, "someone jumps");
+  EXPECT_EQ(a[1].frames, 150);
+  std::ofstream(csv) << "text,length\n\"a person walks, then stops\",120\nsomeone jumps ,80\r\n\"say \"\"hi\"\"\" , 90\n";
+  const auto b = infer::read_prompt_file(csv);
+  ASSERT_EQ(b.size(), 3u);
+  EXPECT_EQ(b[0].text, "a person walks, then stops");
+  EXPECT_EQ(b[0].frames, 120);
+  EXPECT_EQ(b[1].text, "someone jumps");
+  EXPECT_EQ(b[2].text, "say \"hi\"");
+  EXPECT_EQ(b[2].frames, 90);
+
+  auto bad = [&](const std::string& name, const std::string& body, std::initializer_list<std::string> parts) {
+    const std::string p = (dir_ / name).string();
+    std::ofstream(p) << body;
+    testing::expect_error([&] { infer::read_prompt_file(p); }, parts);
+  };
+  bad("e1.txt", "walk\n\nrun\n", {"e1.txt:2", "empty line"});
+  bad("e2.csv", "prompt,frames\nwalk,80\n", {"e2.csv:1", "header 'text,length'"});
+  bad("e3.csv", "text,length\nwalk,80\nrun,eighty\n", {"e3.csv:3", "positive whole number", "'eighty'"});
+  bad("e4.csv", "text,length\nwalk,80,3\n", {"e4.csv:2", "expected 2 fields"});
+  bad("e5.csv", "text,length\n\"walk,80\n", {"e5.csv:2", "not closed"});
+  bad("e6.csv", "text,length\n,80\n", {"e6.csv:2", "text is empty"});
+  bad("e7.csv", "text,length\nwalk,-5\n", {"e7.csv:2", "'-5'"});
+  bad("e9.csv", "text,length\nsay \"hi\",80\n", {"e9.csv:2", "a quote inside an unquoted field"});
+  bad("e8.json", "[]", {"expected a .txt"});
+  testing::expect_error([&] { infer::read_prompt_file((dir_ / "none.txt").string()); }, {"cannot be read"});
+}
+
+}  // namespace
+}  // namespace pm
