@@ -72,6 +72,13 @@ void add_double_take(CLI::App& app) {
       }
     }
     const auto model = load_prior(o->model);
+    const std::vector<int64_t> len =
+        infer::double_take_lengths(intervals, o->d, model->config.extra.value("max_frames", int64_t{196}));
+    for (size_t i = 0; i < len.size(); ++i)
+      if (len[i] != intervals[i].frames)
+        std::fprintf(stderr, "warning: interval %zu ('%s') is %lld frames, below the minimum 2h + 2b + 10 = %lld; "
+                     "clamped to %lld\n", i + 1, intervals[i].text.c_str(), static_cast<long long>(intervals[i].frames),
+                     static_cast<long long>(len[i]), static_cast<long long>(len[i]));
     Progress bar("double take");
     o->d.progress = bar.callback();
     std::vector<std::string> unknown;

@@ -145,6 +145,7 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
   if (opt.first_take) so.after_step = [&](int64_t, Tensor& x) { blend_handshakes(x, len, h); };
   so.progress = shifted(opt.progress, 0, total_steps);
   Tensor x = sample(diffusion, first_denoiser, Shape{K, N, F}, so);  // (K, N, F), normalised
+  if (opt.first_take_rows) *opt.first_take_rows = x.clone();
 
   // ---- Second take: one unconditional row per transition, inpainted with the soft mask.
   if (second) {

@@ -47,6 +47,7 @@ struct DoubleTakeOptions {
   int64_t max_rows = 0;  // rows per network forward (0: all); guided rows count twice
   uint64_t seed = 0;
   ProgressFn progress;
+  Tensor* first_take_rows = nullptr;  // when set, receives the first take's rows (K, N, F), normalised
 };
 
 // The lengths DoubleTake uses: each clamped up to 2h + 2b + 10 (§4.2). Throws for lengths past the

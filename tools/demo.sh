@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The README's first command: installs the dependencies, builds, and generates a few motions with
-# the built-in prior (data/models/prior.h5), writing the HDF5 motion file and the HTML viewer.
+# The README's first command: installs the dependencies, builds, and runs DoubleTake with the
+# built-in prior (data/models/prior.h5): four intervals, each with its own prompt, joined into one
+# continuous motion, written as an HDF5 motion file and a self-contained HTML viewer.
 #   bash tools/demo.sh [OUT_DIR]     (default: demo/ in the repository, which git ignores)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -9,10 +10,11 @@ bash "$root/tools/install_deps.sh"
 bash "$root/tools/build.sh"
 mkdir -p "$out"
 "$root/build/priormdm" info
-"$root/build/priormdm" generate \
-  --text "a person walks forward" \
-  --text "a person jumps in place" \
-  --text "a person waves with the right hand" \
-  --seconds 6 --samples 2 --seed 0 \
-  --out "$out/generate.h5" --html "$out/generate.html"
-echo "demo: motions in $out/generate.h5; open $out/generate.html in a browser to watch them"
+"$root/build/priormdm" double-take \
+  --text "a person walks forward" --seconds 6 \
+  --text "a person sits down" --seconds 5 \
+  --text "a person stands up and waves the right hand" --seconds 6 \
+  --text "a person runs in a circle" --seconds 6 \
+  --seed 0 --out "$out/double_take.h5" --html "$out/double_take.html"
+echo "demo: the motion is in $out/double_take.h5; open $out/double_take.html in a browser to watch it"
+echo "      (orange: intervals, purple: handshakes, blue: the second take's refined transitions)"

@@ -84,6 +84,12 @@ TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {
   EXPECT_NE(run("double-take --text walk --first-take-only --second-take-only --out " + path("o.h5"), out), 0);
   EXPECT_NE(out.find("exclude each other"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(path("o.h5")));
+  // With the built-in prior: a too-short interval is clamped, with a warning that says so.
+  ASSERT_EQ(run("double-take --text 'a person walks' --seconds 2 --text 'a person runs' --steps 2 --out " + path("d.h5"), out), 0)
+      << out;
+  EXPECT_NE(out.find("interval 1 ('a person walks') is 40 frames, below the minimum"), std::string::npos) << out;
+  EXPECT_NE(out.find("clamped to 70"), std::string::npos) << out;
+  EXPECT_EQ(data::read_motion_file(path("d.h5")).num_frames(), 70 + 70 - 20);  // one --seconds for both
   EXPECT_NE(run("eval prior --data " + dir().string() + " --classifier " + path("none.h5"), out), 0);
   EXPECT_NE(out.find("no "), std::string::npos) << out;
   EXPECT_NE(run("pack " + path("none.h5") + " " + path("o.h5"), out), 0);

@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include "infer/double_take.h"
+#include "infer/generate.h"
 #include "support/expect.h"
 #include "support/tiny_prior.h"
 #include "tensor/parallel.h"
@@ -142,10 +143,43 @@ TEST_F(DoubleTake, ChunksAndThreadsGiveTheSameBits) {
   EXPECT_EQ(one, ref);
 }
 
-TEST_F(DoubleTake, OneIntervalAndBadRequests) {
+TEST_F(DoubleTake, TheTwoCopiesOfEachHandshakeAreIdenticalAfterTheFirstTake) {
+  DoubleTakeOptions o = options();
+  Tensor rows;
+  o.first_take_rows = &rows;
+  const auto iv = intervals();
+  infer::double_take(*model_, iv, o);
+  const std::vector<int64_t> len = infer::double_take_lengths(iv, o, 196);
+  ASSERT_EQ(rows.shape(), (Shape{4, 100, 263}));
+  for (int64_t i = 1; i < 4; ++i)
+    for (int64_t j = 0; j < 20; ++j)
+      for (int64_t f = 0; f < 263; ++f)
+        ASSERT_EQ(rows.data()[((i - 1) * 100 + len[i - 1] - 20 + j) * 263 + f], rows.data()[(i * 100 + j) * 263 + f])
+            << "transition " << i << " frame " << j;
+  // Without the blending (--second-take-only) they differ.
+  o.first_take = false;
+  infer::double_take(*model_, iv, o);
+  EXPECT_NE(rows.data()[(len[0] - 20) * 263], rows.data()[100 * 263]);
+}
+
+TEST_F(DoubleTake, OneIntervalEqualsPlainSamplingAndTwoIntervalsWork) {
   const DoubleTakeOptions o = options();
   const data::MotionFile one = infer::double_take(*model_, {{"a person walks", 80}}, o);
   EXPECT_EQ(one.num_frames(), 80);
+  infer::GenerateOptions g;
+  g.texts = {"a person walks"};
+  g.frames = {80};
+  g.steps = o.steps;
+  g.seed = o.seed;
+  g.guidance = o.guidance;
+  EXPECT_EQ(infer::generate(*model_, g).features.to_vector(), one.features.to_vector());
+  const data::MotionFile two = infer::double_take(*model_, {{"a person walks", 80}, {"a person runs", 70}}, o);
+  EXPECT_EQ(two.num_frames(), 80 + 70 - 20);
+  EXPECT_EQ(two.segment.back(), 1);
+}
+
+TEST_F(DoubleTake, BadRequests) {
+  const DoubleTakeOptions o = options();
   testing::expect_error([&] { infer::double_take(*model_, {}, o); }, {"at least one interval"});
   testing::expect_error([&] { infer::double_take(*model_, {{"a person walks", 80}, {"  ", 80}}, o); },
                         {"interval 2 has an empty prompt"});
