@@ -20,28 +20,6 @@ namespace pm::train {
 
 namespace {
 
-// Raw features (N, T, F) and lengths of dataset items, drawn with `rng` (random caption and crop).
-struct RealSet {
-  Tensor features;
-  std::vector<int64_t> lengths;
-  std::vector<std::string> captions, names;
-};
-
-RealSet real_set(const data::HumanMLDataset& ds, const std::vector<int64_t>& indices, Generator& rng) {
-  const int64_t N = static_cast<int64_t>(indices.size()), T = ds.options().max_motion_length, F = ds.mean().numel();
-  RealSet r;
-  r.features = Tensor::zeros(Shape{N, T, F});
-  for (int64_t i = 0; i < N; ++i) {
-    const auto item = ds.get(indices[static_cast<size_t>(i)], rng);
-    std::memcpy(r.features.data() + i * T * F, item.motion.data(), static_cast<size_t>(T * F) * sizeof(float));
-    r.lengths.push_back(item.length);
-    r.captions.push_back(item.caption);
-    r.names.push_back(item.name);
-  }
-  r.features = data::denormalize(r.features, ds.mean(), ds.std_dev());
-  return r;
-}
-
 double mean_foot_skating(const Tensor& features, const std::vector<int64_t>& lengths) {
   const Tensor joints = data::recover_from_ric(features);  // (N, T, 22, 3)
   const int64_t N = joints.size(0), T = joints.size(1), per_frame = 22 * 3;
@@ -63,6 +41,21 @@ std::string fmt(double v, const char* f = "%.3f") {
 }
 
 }  // namespace
+
+RealSet real_set(const data::HumanMLDataset& ds, const std::vector<int64_t>& indices, Generator& rng) {
+  const int64_t N = static_cast<int64_t>(indices.size()), T = ds.options().max_motion_length, F = ds.mean().numel();
+  RealSet r;
+  r.features = Tensor::zeros(Shape{N, T, F});
+  for (int64_t i = 0; i < N; ++i) {
+    const auto item = ds.get(indices[static_cast<size_t>(i)], rng);
+    std::memcpy(r.features.data() + i * T * F, item.motion.data(), static_cast<size_t>(T * F) * sizeof(float));
+    r.lengths.push_back(item.length);
+    r.captions.push_back(item.caption);
+    r.names.push_back(item.name);
+  }
+  r.features = data::denormalize(r.features, ds.mean(), ds.std_dev());
+  return r;
+}
 
 SetScores score_set(const Evaluator& evaluator, const Tensor& features, const std::vector<int64_t>& lengths,
                     const std::vector<int64_t>& labels, const Tensor& reference, int64_t diversity_pairs, uint64_t seed) {

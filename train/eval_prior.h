@@ -23,6 +23,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "data/humanml_dataset.h"
 #include "nn/mdm.h"
 #include "tensor/progress.h"
 #include "train/evaluator.h"
@@ -66,6 +67,15 @@ struct PriorEvalResult {
 };
 
 PriorEvalResult evaluate_prior(const nn::Mdm& model, const Evaluator& evaluator, const PriorEvalOptions& opt);
+
+// Dataset items as raw (un-normalised) features (N, T, F) with their lengths, captions and names,
+// each drawn with `rng` as in training (a random caption and crop).
+struct RealSet {
+  Tensor features;
+  std::vector<int64_t> lengths;
+  std::vector<std::string> captions, names;
+};
+RealSet real_set(const data::HumanMLDataset& ds, const std::vector<int64_t>& indices, Generator& rng);
 
 // Scores of one set of motions (un-normalised features (N, T, F) with lengths) against reference
 // embeddings; `labels` are the expected class per motion. Shared with the other `eval` commands.

@@ -12,6 +12,7 @@
 #include "nn/mdm.h"
 #include "support/expect.h"
 #include "support/temp_dir.h"
+#include "train/eval_double_take.h"
 #include "train/eval_prior.h"
 #include "train/train_classifier.h"
 #include "train/train_prior.h"
@@ -122,6 +123,39 @@ TEST_F(EvalPrior, AnUntrainedPriorScoresBelowTheRealCeilingAndTheGatesUseTheReal
   nlohmann::json a = r.to_json(), b = again.to_json();
   a.erase("sampling_seconds"), b.erase("sampling_seconds");
   EXPECT_EQ(a.dump(), b.dump());
+}
+
+TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
+  const auto model = nn::load_mdm(dir_->file("prior.h5"));
+  model->eval();
+  const train::Evaluator ev(dir_->file("clf.h5"));
+  train::DoubleTakeEvalOptions o;
+  o.data = dir_->file("corpus");
+  o.sequences = 2, o.intervals = 3;
+  o.diversity_pairs = 20;
+  o.dt.steps = 4;
+  o.dt.seed = 2;
+  const train::DoubleTakeEvalResult r = train::evaluate_double_take(*model, ev, o);
+  ASSERT_EQ(r.methods.size(), 3u);
+  EXPECT_EQ(r.methods[0].method, "naive");
+  EXPECT_EQ(r.methods[2].method, "double_take");
+  for (const auto& m : r.methods) {
+    EXPECT_EQ(m.intervals.count, 6);
+    EXPECT_EQ(m.transitions, 4);  // 2 per sequence of 3 intervals
+    EXPECT_GT(m.peak_jerk, 0.0);
+    EXPECT_GE(m.area_under_jerk, m.peak_jerk / 20 - 1e-9);  // at least the peak sample's share
+  }
+  EXPECT_EQ(r.real.intervals.count, 6);
+  EXPECT_GT(r.real.transitions, 0);
+  // The methods differ only in the blending, so their samples differ.
+  EXPECT_NE(r.methods[0].peak_jerk, r.methods[1].peak_jerk);
+  ASSERT_EQ(r.gates.size(), 2u);
+  EXPECT_DOUBLE_EQ(r.gates[0].limit, 0.5 * r.methods[0].peak_jerk);
+  EXPECT_DOUBLE_EQ(r.gates[1].limit, r.methods[0].intervals.accuracy - 0.05);
+  EXPECT_EQ(r.to_json()["methods"].size(), 3u);
+  EXPECT_NE(r.table().find("first_take"), std::string::npos);
+  o.intervals = 1;
+  testing::expect_error([&] { train::evaluate_double_take(*model, ev, o); }, {"at least 2 intervals"});
 }
 
 TEST_F(EvalPrior, BadOptionsFailClearly) {

@@ -1,0 +1,188 @@
+// See eval_double_take.h.
+#include "train/eval_double_take.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+
+#include "data/humanml_dataset.h"
+#include "data/metrics.h"
+#include "data/motion_repr.h"
+#include "train/train_classifier.h"
+
+namespace pm::train {
+
+namespace {
+
+// (T, 22, 3) joints of frames [begin, end) of a (1, T, 22, 3) or (T, 22, 3) tensor, a copy.
+Tensor joint_window(const Tensor& joints, int64_t begin, int64_t end) {
+  const int64_t per = 22 * 3;
+  Tensor w = Tensor::zeros(Shape{end - begin, 22, 3});
+  std::memcpy(w.data(), joints.data() + begin * per, static_cast<size_t>((end - begin) * per) * sizeof(float));
+  return w;
+}
+
+struct TransitionScores {
+  double peak = 0, area = 0, skating = 0;
+  int64_t count = 0;
+  void add(const Tensor& window) {
+    const data::JerkStats j = data::jerk_stats(window, 0, window.size(0));
+    peak += j.peak, area += j.area, skating += data::foot_skating_ratio(window), ++count;
+  }
+  void finish(MethodScores& m) const {
+    const double n = count ? static_cast<double>(count) : 1.0;
+    m.transitions = count, m.peak_jerk = peak / n, m.area_under_jerk = area / n, m.transition_skating = skating / n;
+  }
+};
+
+}  // namespace
+
+DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
+                                          const DoubleTakeEvalOptions& opt) {
+  PM_CHECK(opt.sequences >= 1 && opt.intervals >= 2, "eval doubletake: expected at least 1 sequence of at least 2 "
+           "intervals, got ", opt.sequences, " of ", opt.intervals);
+  PM_CHECK(opt.margin >= 0 && opt.margin % 2 == 0, "eval doubletake: the margin must be even and >= 0, got ", opt.margin);
+  const std::string fam_path = opt.data + "/families.txt";
+  const auto families = read_families(fam_path);
+  data::HumanMLDataset test(opt.data, "test");
+  const int64_t P = opt.sequences * opt.intervals, h = opt.dt.handshake, win = h + opt.margin;
+  PM_CHECK(test.size() >= P, "eval doubletake: ", opt.data, " has ", test.size(), " test items; ", opt.sequences, " × ",
+           opt.intervals, " intervals need ", P);
+  const std::vector<int64_t> order = data::shuffled_indices(test.size(), opt.dt.seed, 0);
+  Generator draw(opt.dt.seed + 17);
+  const RealSet prompts = real_set(test, std::vector<int64_t>(order.begin(), order.begin() + P), draw);
+  std::vector<int64_t> all(static_cast<size_t>(test.size()));
+  for (int64_t i = 0; i < test.size(); ++i) all[static_cast<size_t>(i)] = i;
+  const RealSet reference = real_set(test, all, draw);
+  const Tensor ref_embedding = evaluator.run(reference.features, reference.lengths).embedding;
+  std::vector<int64_t> labels;
+  for (const auto& n : prompts.names) labels.push_back(evaluator.class_index(family_of(families, n, fam_path)));
+
+  DoubleTakeEvalResult r;
+  const int64_t F = model.config.input_feats();
+  // The real row: the prompts' own motions, and random windows of `win` frames inside real clips.
+  r.real.method = "real";
+  r.real.intervals = score_set(evaluator, prompts.features, prompts.lengths, labels, ref_embedding, opt.diversity_pairs,
+                               opt.dt.seed + 1);
+  {
+    TransitionScores ts;
+    const Tensor joints = data::recover_from_ric(prompts.features);  // (P, T, 22, 3)
+    const int64_t T = joints.size(1);
+    for (int64_t i = 0; i < P; ++i) {
+      const int64_t n = prompts.lengths[static_cast<size_t>(i)];
+      if (n < win) continue;
+      const int64_t at = static_cast<int64_t>(data::uniform_below(draw, static_cast<uint64_t>(n - win + 1)));
+      ts.add(joint_window(joints.narrow(0, i, 1).reshape(Shape{T, 22, 3}), at, at + win));
+    }
+    ts.finish(r.real);
+  }
+
+  struct Method {
+    const char* name;
+    bool first, second;
+  };
+  const Method methods[] = {{"naive", false, false}, {"first_take", true, false}, {"double_take", true, true}};
+  const int64_t min_len = 2 * h + 2 * opt.dt.blend + 10;
+  int64_t max_len = 0;
+  for (int64_t l : prompts.lengths) max_len = std::max(max_len, std::max(l, min_len));
+  int64_t done = 0;
+  const int64_t total = 3 * opt.sequences;
+  for (const Method& m : methods) {
+    MethodScores ms;
+    ms.method = m.name;
+    Tensor feats = Tensor::zeros(Shape{P, max_len, F});
+    std::vector<int64_t> lengths(static_cast<size_t>(P));
+    TransitionScores ts;
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int64_t s = 0; s < opt.sequences; ++s) {
+      std::vector<infer::Interval> iv;
+      for (int64_t k = 0; k < opt.intervals; ++k) {
+        const size_t p = static_cast<size_t>(s * opt.intervals + k);
+        iv.push_back({prompts.captions[p], prompts.lengths[p]});
+      }
+      infer::DoubleTakeOptions d = opt.dt;
+      d.first_take = m.first, d.second_take = m.second;
+      d.seed = opt.dt.seed * 1000003 + static_cast<uint64_t>(s);
+      d.first_take_rows = nullptr;
+      if (opt.progress)
+        d.progress = [&](int64_t a, int64_t b, const std::string& info) { opt.progress(done * b + a, total * b, info); };
+      const data::MotionFile mf = infer::double_take(model, iv, d);
+      // Interval k's own frames: its segment without the handshakes.
+      const int64_t T = mf.num_frames();
+      for (int64_t k = 0; k < opt.intervals; ++k) {
+        const int64_t row = s * opt.intervals + k;
+        int64_t n = 0;
+        for (int64_t f = 0; f < T; ++f)
+          if (mf.segment[static_cast<size_t>(f)] == k && mf.frame_kind[static_cast<size_t>(f)] != data::kFrameHandshake) {
+            PM_CHECK(n < max_len, "eval doubletake: interval longer than its clamped length");
+            std::memcpy(feats.data() + (row * max_len + n) * F, mf.features.data() + f * F, static_cast<size_t>(F) * sizeof(float));
+            ++n;
+          }
+        lengths[static_cast<size_t>(row)] = n;
+      }
+      // Transition k (between intervals k and k+1): the handshake ends where segment k + 1 begins.
+      for (int64_t f = 1; f < T; ++f)
+        if (mf.segment[static_cast<size_t>(f)] != mf.segment[static_cast<size_t>(f - 1)]) {
+          const int64_t begin = f - h - opt.margin / 2, end = f + opt.margin / 2;
+          if (begin >= 0 && end <= T) ts.add(joint_window(mf.joints, begin, end));
+        }
+      ++done;
+    }
+    ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1);
+    ts.finish(ms);
+    r.methods.push_back(ms);
+  }
+  const MethodScores& naive = r.methods[0];
+  const MethodScores& dt = r.methods[2];
+  r.gates = {{"peak_jerk_vs_naive", dt.peak_jerk, 0.5 * naive.peak_jerk, false},
+             {"accuracy_vs_naive", dt.intervals.accuracy, naive.intervals.accuracy - 0.05, true}};
+  return r;
+}
+
+nlohmann::json DoubleTakeEvalResult::to_json() const {
+  auto one = [](const MethodScores& m) {
+    return nlohmann::json{{"method", m.method},
+                          {"intervals", {{"count", m.intervals.count}, {"accuracy", m.intervals.accuracy},
+                                         {"fid", m.intervals.fid}, {"diversity", m.intervals.diversity},
+                                         {"foot_skating", m.intervals.foot_skating}}},
+                          {"transitions", {{"count", m.transitions}, {"peak_jerk", m.peak_jerk},
+                                           {"area_under_jerk", m.area_under_jerk},
+                                           {"foot_skating", m.transition_skating}}},
+                          {"sampling_seconds", m.seconds}};
+  };
+  nlohmann::json j = {{"real", one(real)}, {"methods", nlohmann::json::array()}, {"gates", nlohmann::json::array()}};
+  for (const auto& m : methods) j["methods"].push_back(one(m));
+  for (const auto& g : gates)
+    j["gates"].push_back({{"name", g.name}, {"value", g.value}, {"limit", g.limit}, {"at_least", g.at_least},
+                          {"passed", g.passed()}});
+  return j;
+}
+
+std::string DoubleTakeEvalResult::table() const {
+  std::string t = "               |            intervals            |            transitions\n"
+                  "method         | accuracy      FID  foot skate  |  peak jerk       AUJ  foot skate\n";
+  auto row = [&](const MethodScores& m) {
+    char b[200];
+    std::snprintf(b, sizeof b, "%-14s | %7.1f %% %8.3f %11.4f  | %10.1f %9.2f %11.4f\n", m.method.c_str(),
+                  100 * m.intervals.accuracy, m.intervals.fid, m.intervals.foot_skating, m.peak_jerk,
+                  m.area_under_jerk, m.transition_skating);
+    t += b;
+  };
+  row(real);
+  for (const auto& m : methods) row(m);
+  char b[200];
+  std::snprintf(b, sizeof b, "(%lld intervals, %lld transitions per method; jerk in m/s³, AUJ in m/s²)\n",
+                static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
+                static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
+  t += b;
+  for (const auto& g : gates) {
+    std::snprintf(b, sizeof b, "gate %-20s %10.4f %s %10.4f  %s\n", g.name.c_str(), g.value, g.at_least ? ">=" : "<=",
+                  g.limit, g.passed() ? "pass" : "FAIL");
+    t += b;
+  }
+  return t;
+}
+
+}  // namespace pm::train

@@ -1,0 +1,63 @@
+// `priormdm eval doubletake`: the original's DoubleTake protocol where it applies (spec §4.7), with
+// the evaluator of evaluator.h in place of the T2M networks.
+//
+// The corpus's test items are shuffled with the seed and packed into `sequences` long sequences of
+// `intervals` prompts each (the original: 32), each with its caption and its clip's length clamped
+// up to 2h + 2b + 10. Three methods run on the same prompts and seeds:
+//   naive        independent samples (no handshake blending, no second take), stitched alike;
+//   first_take   the first take only;
+//   double_take  both takes.
+// Intervals: each interval's own frames without handshakes, scored with score_set (eval_prior.h)
+// against its own prompt's family and against the test split's real motions (FID).
+// Transitions: the handshake plus margin/2 frames on each side (60 frames for h 20, margin 40):
+// peak jerk and area under jerk (data/metrics.h, max over joints) and the foot skating ratio,
+// averaged over transitions. The real row gives the same numbers for the prompts' own motions and
+// for random windows of the same length inside real clips.
+// Gates (issue 6): double_take's mean peak jerk at most half of naive's, and its interval accuracy
+// at most 5 points below naive's.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "infer/double_take.h"
+#include "nn/mdm.h"
+#include "tensor/progress.h"
+#include "train/eval_prior.h"
+#include "train/evaluator.h"
+
+namespace pm::train {
+
+struct DoubleTakeEvalOptions {
+  std::string data;            // corpus folder: test split, families.txt
+  int64_t sequences = 4;       // long sequences per method
+  int64_t intervals = 32;      // prompts per sequence
+  int64_t margin = 40;         // transition window: the handshake and margin/2 frames each side
+  int64_t diversity_pairs = 300;
+  infer::DoubleTakeOptions dt;  // handshake, blend, skip, guidance, steps, max_rows, seed
+  ProgressFn progress;
+};
+
+struct MethodScores {
+  std::string method;
+  SetScores intervals;  // accuracy, FID, diversity, foot skating of the intervals
+  int64_t transitions = 0;
+  double peak_jerk = 0, area_under_jerk = 0, transition_skating = 0;  // transition means
+  double seconds = 0;   // sampling wall time
+};
+
+struct DoubleTakeEvalResult {
+  MethodScores real;  // prompts' own motions; transitions: random windows inside real clips
+  std::vector<MethodScores> methods;  // naive, first_take, double_take
+  std::vector<Gate> gates;
+  nlohmann::json to_json() const;
+  std::string table() const;
+};
+
+DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
+                                          const DoubleTakeEvalOptions& opt);
+
+}  // namespace pm::train
