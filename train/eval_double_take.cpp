@@ -152,11 +152,8 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
                                            {"foot_skating", m.transition_skating}}},
                           {"sampling_seconds", m.seconds}};
   };
-  nlohmann::json j = {{"real", one(real)}, {"methods", nlohmann::json::array()}, {"gates", nlohmann::json::array()}};
+  nlohmann::json j = {{"real", one(real)}, {"methods", nlohmann::json::array()}, {"gates", gates_json(gates)}};
   for (const auto& m : methods) j["methods"].push_back(one(m));
-  for (const auto& g : gates)
-    j["gates"].push_back({{"name", g.name}, {"value", g.value}, {"limit", g.limit}, {"at_least", g.at_least},
-                          {"passed", g.passed()}});
   return j;
 }
 
@@ -177,12 +174,7 @@ std::string DoubleTakeEvalResult::table() const {
                 static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
                 static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
   t += b;
-  for (const auto& g : gates) {
-    std::snprintf(b, sizeof b, "gate %-20s %10.4f %s %10.4f  %s\n", g.name.c_str(), g.value, g.at_least ? ">=" : "<=",
-                  g.limit, g.passed() ? "pass" : "FAIL");
-    t += b;
-  }
-  return t;
+  return t + gates_table(gates);
 }
 
 }  // namespace pm::train

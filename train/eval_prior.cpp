@@ -178,9 +178,7 @@ nlohmann::json PriorEvalResult::to_json() const {
     j["multimodality"] = s.multimodality >= 0 ? nlohmann::json(s.multimodality) : nlohmann::json();
     return j;
   };
-  nlohmann::json g = nlohmann::json::array();
-  for (const auto& x : gates)
-    g.push_back({{"name", x.name}, {"value", x.value}, {"limit", x.limit}, {"at_least", x.at_least}, {"passed", x.passed()}});
+  const nlohmann::json g = gates_json(gates);
   return {{"real", set(real)},        {"generated", set(generated)}, {"reference_count", reference},
           {"sampling_steps", steps},  {"sampling_seconds", seconds}, {"unknown_words", unknown_words},
           {"gates", g}};
@@ -202,12 +200,25 @@ std::string PriorEvalResult::table() const {
                 static_cast<long long>(generated.count), static_cast<long long>(reference), static_cast<long long>(steps),
                 seconds);
   t += b;
+  return t + gates_table(gates);
+}
+
+std::string gates_table(const std::vector<Gate>& gates) {
+  std::string t;
   for (const auto& g : gates) {
-    std::snprintf(b, sizeof b, "gate %-13s %10.4f %s %10.4f  %s\n", g.name.c_str(), g.value, g.at_least ? ">=" : "<=",
+    char b[200];
+    std::snprintf(b, sizeof b, "gate %-20s %10.4f %s %10.4f  %s\n", g.name.c_str(), g.value, g.at_least ? ">=" : "<=",
                   g.limit, g.passed() ? "pass" : "FAIL");
     t += b;
   }
   return t;
+}
+
+nlohmann::json gates_json(const std::vector<Gate>& gates) {
+  nlohmann::json g = nlohmann::json::array();
+  for (const auto& x : gates)
+    g.push_back({{"name", x.name}, {"value", x.value}, {"limit", x.limit}, {"at_least", x.at_least}, {"passed", x.passed()}});
+  return g;
 }
 
 }  // namespace pm::train

@@ -55,6 +55,10 @@ struct Gate {
   bool passed() const { return at_least ? value >= limit : value <= limit; }
 };
 
+// The gates as printed lines ("gate <name> <value> <= <limit>  pass") and as a JSON array.
+std::string gates_table(const std::vector<Gate>& gates);
+nlohmann::json gates_json(const std::vector<Gate>& gates);
+
 struct PriorEvalResult {
   SetScores real, generated;
   int64_t reference = 0;                   // size of R
