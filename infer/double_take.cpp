@@ -41,7 +41,21 @@ ProgressFn shifted(const ProgressFn& p, int64_t offset, int64_t total) {
   return [p, offset, total](int64_t done, int64_t, const std::string& info) { p(offset + done, total, info); };
 }
 
+// Skip steps scale with respacing: 100 of 1000 becomes 10 of 100.
+int64_t scaled_skip(const nn::Mdm& model, const GaussianDiffusion& diffusion, const DoubleTakeOptions& opt) {
+  const int64_t full = model.config.extra.value("diffusion_steps", int64_t{1000});
+  return std::clamp<int64_t>(
+      static_cast<int64_t>(std::llround(static_cast<double>(opt.skip_steps) * diffusion.num_steps() / full)), 0,
+      diffusion.num_steps() - 1);
+}
+
 }  // namespace
+
+int64_t double_take_steps(const nn::Mdm& model, const DoubleTakeOptions& opt, int64_t intervals) {
+  const GaussianDiffusion diffusion(model_diffusion(model, opt.steps));
+  const bool second = opt.second_take && intervals >= 2;
+  return diffusion.num_steps() + (second ? diffusion.num_steps() - scaled_skip(model, diffusion, opt) : 0);
+}
 
 void blend_handshakes(Tensor& x, const std::vector<int64_t>& len, int64_t h) {
   const int64_t F = x.size(2);
@@ -115,11 +129,7 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
   const int64_t K = static_cast<int64_t>(len.size()), N = *std::max_element(len.begin(), len.end());
   const int64_t F = model.config.input_feats(), h = opt.handshake, b = opt.blend;
   const GaussianDiffusion diffusion(model_diffusion(model, opt.steps));
-  const int64_t full = model.config.extra.value("diffusion_steps", int64_t{1000});
-  // Skip steps scale with respacing: 100 of 1000 becomes 10 of 100.
-  const int64_t skip = std::clamp<int64_t>(
-      static_cast<int64_t>(std::llround(static_cast<double>(opt.skip_steps) * diffusion.num_steps() / full)), 0,
-      diffusion.num_steps() - 1);
+  const int64_t skip = scaled_skip(model, diffusion, opt);
   const bool second = opt.second_take && K >= 2;
   const int64_t first_steps = diffusion.num_steps(), second_steps = second ? diffusion.num_steps() - skip : 0;
   const int64_t total_steps = first_steps + second_steps;

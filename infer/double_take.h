@@ -55,6 +55,10 @@ struct DoubleTakeOptions {
 std::vector<int64_t> double_take_lengths(const std::vector<Interval>& intervals, const DoubleTakeOptions& opt,
                                          int64_t max_frames);
 
+// The denoising steps double_take runs for `intervals` intervals (the progress callback's total):
+// the first take's, plus the second take's when it runs.
+int64_t double_take_steps(const nn::Mdm& model, const DoubleTakeOptions& opt, int64_t intervals);
+
 // The first take's handshake cross-fade on rows x (K, N, F) with lengths len, in place (§4.3).
 void blend_handshakes(Tensor& x, const std::vector<int64_t>& len, int64_t h);
 

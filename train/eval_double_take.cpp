@@ -47,14 +47,13 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   const auto families = read_families(fam_path);
   data::HumanMLDataset test(opt.data, "test");
   const int64_t P = opt.sequences * opt.intervals, h = opt.dt.handshake, win = h + opt.margin;
-  PM_CHECK(test.size() >= P, "eval doubletake: ", opt.data, " has ", test.size(), " test items; ", opt.sequences, " × ",
-           opt.intervals, " intervals need ", P);
+  PM_CHECK(test.size() >= 2 * P, "eval doubletake: ", opt.data, " has ", test.size(), " test items; ", opt.sequences,
+           " × ", opt.intervals, " intervals need at least ", 2 * P, " (as many again for the reference set)");
   const std::vector<int64_t> order = data::shuffled_indices(test.size(), opt.dt.seed, 0);
   Generator draw(opt.dt.seed + 17);
   const RealSet prompts = real_set(test, std::vector<int64_t>(order.begin(), order.begin() + P), draw);
-  std::vector<int64_t> all(static_cast<size_t>(test.size()));
-  for (int64_t i = 0; i < test.size(); ++i) all[static_cast<size_t>(i)] = i;
-  const RealSet reference = real_set(test, all, draw);
+  // The reference set is the rest of the test split, disjoint from the prompts, as in eval prior.
+  const RealSet reference = real_set(test, std::vector<int64_t>(order.begin() + P, order.end()), draw);
   const Tensor ref_embedding = evaluator.run(reference.features, reference.lengths).embedding;
   std::vector<int64_t> labels;
   for (const auto& n : prompts.names) labels.push_back(evaluator.class_index(family_of(families, n, fam_path)));
@@ -86,8 +85,14 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   const int64_t min_len = 2 * h + 2 * opt.dt.blend + 10;
   int64_t max_len = 0;
   for (int64_t l : prompts.lengths) max_len = std::max(max_len, std::max(l, min_len));
-  int64_t done = 0;
-  const int64_t total = 3 * opt.sequences;
+  // One progress total over the three methods (the second take adds steps to double_take's).
+  auto method_options = [&](const Method& m) {
+    infer::DoubleTakeOptions d = opt.dt;
+    d.first_take = m.first, d.second_take = m.second, d.first_take_rows = nullptr;
+    return d;
+  };
+  int64_t done = 0, total = 0;
+  for (const Method& m : methods) total += opt.sequences * infer::double_take_steps(model, method_options(m), opt.intervals);
   for (const Method& m : methods) {
     MethodScores ms;
     ms.method = m.name;
@@ -101,12 +106,9 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
         const size_t p = static_cast<size_t>(s * opt.intervals + k);
         iv.push_back({prompts.captions[p], prompts.lengths[p]});
       }
-      infer::DoubleTakeOptions d = opt.dt;
-      d.first_take = m.first, d.second_take = m.second;
+      infer::DoubleTakeOptions d = method_options(m);
       d.seed = opt.dt.seed * 1000003 + static_cast<uint64_t>(s);
-      d.first_take_rows = nullptr;
-      if (opt.progress)
-        d.progress = [&](int64_t a, int64_t b, const std::string& info) { opt.progress(done * b + a, total * b, info); };
+      if (opt.progress) d.progress = [&](int64_t a, int64_t, const std::string& info) { opt.progress(done + a, total, info); };
       const data::MotionFile mf = infer::double_take(model, iv, d);
       // Interval k's own frames: its segment without the handshakes.
       const int64_t T = mf.num_frames();
@@ -127,7 +129,7 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
           const int64_t begin = f - h - opt.margin / 2, end = f + opt.margin / 2;
           if (begin >= 0 && end <= T) ts.add(joint_window(mf.joints, begin, end));
         }
-      ++done;
+      done += infer::double_take_steps(model, d, opt.intervals);
     }
     ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1);

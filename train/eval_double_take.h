@@ -8,7 +8,7 @@
 //   first_take   the first take only;
 //   double_take  both takes.
 // Intervals: each interval's own frames without handshakes, scored with score_set (eval_prior.h)
-// against its own prompt's family and against the test split's real motions (FID).
+// against its own prompt's family and, for FID, against the test items not used as prompts.
 // Transitions: the handshake plus margin/2 frames on each side (60 frames for h 20, margin 40):
 // peak jerk and area under jerk (data/metrics.h, max over joints) and the foot skating ratio,
 // averaged over transitions. The real row gives the same numbers for the prompts' own motions and

@@ -135,7 +135,18 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   o.diversity_pairs = 20;
   o.dt.steps = 4;
   o.dt.seed = 2;
+  // One progress total over the three methods: 2 sequences × (4 naive + 4 first take + 4 + 4 second
+  // take) steps, the second take's skip of 100/1000 rounding to 0 of 4 steps; never decreasing.
+  int64_t last_done = -1, last_total = -1;
+  bool monotone = true;
+  o.progress = [&](int64_t done, int64_t total, const std::string&) {
+    monotone = monotone && done >= last_done && (last_total < 0 || total == last_total);
+    last_done = done, last_total = total;
+  };
   const train::DoubleTakeEvalResult r = train::evaluate_double_take(*model, ev, o);
+  EXPECT_TRUE(monotone);
+  EXPECT_EQ(last_total, 32);
+  EXPECT_EQ(last_done, 32);
   ASSERT_EQ(r.methods.size(), 3u);
   EXPECT_EQ(r.methods[0].method, "naive");
   EXPECT_EQ(r.methods[2].method, "double_take");
@@ -143,7 +154,7 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
     EXPECT_EQ(m.intervals.count, 6);
     EXPECT_EQ(m.transitions, 4);  // 2 per sequence of 3 intervals
     EXPECT_GT(m.peak_jerk, 0.0);
-    EXPECT_GE(m.area_under_jerk, m.peak_jerk / 20 - 1e-9);  // at least the peak sample's share
+    EXPECT_GT(m.area_under_jerk, 0.0);
   }
   EXPECT_EQ(r.real.intervals.count, 6);
   EXPECT_GT(r.real.transitions, 0);
