@@ -34,6 +34,33 @@ void write_json(const std::string& path, const nlohmann::json& j) {
   std::filesystem::rename(tmp, path);
   std::printf("wrote %s\n", path.c_str());
 }
+
+// What both subcommands share: the model, the evaluator, the corpus and the JSON path.
+struct EvalFiles {
+  std::string data, model = default_model_path(), classifier = default_evaluator_path(), json;
+};
+
+void add_file_options(CLI::App* sub, EvalFiles& f) {
+  sub->add_option("--data", f.data, "Corpus folder (test split and families.txt)")->required()->check(CLI::ExistingDirectory);
+  sub->add_option("--model", f.model, "Prior checkpoint (.h5)")->capture_default_str();
+  sub->add_option("--classifier", f.classifier, "Evaluator checkpoint (from `priormdm train classifier`)")
+      ->capture_default_str();
+}
+
+// Loads the model and the evaluator, runs `evaluate` under a progress bar, prints its table and
+// writes its JSON with the file names added. `evaluate` returns a result with table() and to_json().
+template <class Evaluate>
+void run_eval(const EvalFiles& f, Evaluate evaluate) {
+  const auto model = load_prior(f.model);
+  const auto evaluator = load_evaluator_or_explain(f.classifier);
+  Progress bar("eval");
+  const auto r = evaluate(*model, *evaluator, bar.callback());
+  bar.finish();
+  std::printf("%s", r.table().c_str());
+  nlohmann::json j = r.to_json();
+  j["model"] = f.model, j["classifier"] = f.classifier, j["data"] = f.data;
+  write_json(f.json, j);
+}
 }  // namespace
 
 void add_eval(CLI::App& app) {
@@ -41,15 +68,12 @@ void add_eval(CLI::App& app) {
   eval->require_subcommand(1);
   struct Opts {
     train::PriorEvalOptions e;
-    std::string model = default_model_path(), classifier = default_evaluator_path(), json;
+    EvalFiles f;
   };
   auto o = std::make_shared<Opts>();
   auto* prior = eval->add_subcommand("prior", "Score a prior on a corpus's test split: accuracy, FID, diversity, "
                                               "multimodality and foot skating, against real motions");
-  prior->add_option("--data", o->e.data, "Corpus folder (test split and families.txt)")->required()->check(CLI::ExistingDirectory);
-  prior->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
-  prior->add_option("--classifier", o->classifier, "Evaluator checkpoint (from `priormdm train classifier`)")
-      ->capture_default_str();
+  add_file_options(prior, o->f);
   prior->add_option("--prompts", o->e.prompts, "Test prompts (one generated sample each)")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--mm-prompts", o->e.mm_prompts, "Prompts for multimodality (0: skip)")->capture_default_str();
   prior->add_option("--mm-repeats", o->e.mm_repeats, "Samples per multimodality prompt")->capture_default_str();
@@ -57,32 +81,26 @@ void add_eval(CLI::App& app) {
   prior->add_option("--guidance", o->e.guidance, "Classifier-free guidance scale")->capture_default_str();
   prior->add_option("--batch", o->e.batch, "Prompts per sampling batch")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--seed", o->e.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
-  prior->add_option("--json", o->json, "Also write the scores as JSON here");
+  prior->add_option("--json", o->f.json, "Also write the scores as JSON here");
   prior->callback([o] {
-    const auto model = load_prior(o->model);
-    const auto evaluator = load_evaluator_or_explain(o->classifier);
-    Progress bar("eval");
-    o->e.progress = bar.callback();
-    const train::PriorEvalResult r = train::evaluate_prior(*model, *evaluator, o->e);
-    bar.finish();
-    warn_unknown_words(r.unknown_words);
-    std::printf("%s", r.table().c_str());
-    nlohmann::json j = r.to_json();
-    j["model"] = o->model, j["classifier"] = o->classifier, j["data"] = o->e.data;
-    write_json(o->json, j);
+    o->e.data = o->f.data;
+    run_eval(o->f, [&](const nn::Mdm& model, const train::Evaluator& ev, ProgressFn progress) {
+      o->e.progress = std::move(progress);
+      train::PriorEvalResult r = train::evaluate_prior(model, ev, o->e);
+      warn_unknown_words(r.unknown_words);
+      return r;
+    });
   });
 
   struct DtOpts {
     train::DoubleTakeEvalOptions e;
-    std::string model = default_model_path(), classifier = default_evaluator_path(), json;
+    EvalFiles f;
   };
   auto d = std::make_shared<DtOpts>();
   auto* dt = eval->add_subcommand("doubletake", "Compare naive concatenation, the first take and DoubleTake on test "
                                                 "prompts packed into long sequences: interval accuracy and FID, "
                                                 "transition jerk and foot skating");
-  dt->add_option("--data", d->e.data, "Corpus folder (test split and families.txt)")->required()->check(CLI::ExistingDirectory);
-  dt->add_option("--model", d->model, "Prior checkpoint (.h5)")->capture_default_str();
-  dt->add_option("--classifier", d->classifier, "Evaluator checkpoint")->capture_default_str();
+  add_file_options(dt, d->f);
   dt->add_option("--sequences", d->e.sequences, "Long sequences per method")->capture_default_str()->check(CLI::PositiveNumber);
   dt->add_option("--intervals", d->e.intervals, "Prompts per sequence")->capture_default_str()->check(CLI::PositiveNumber);
   dt->add_option("--margin", d->e.margin, "Transition window: the handshake plus margin/2 frames each side")
@@ -93,18 +111,13 @@ void add_eval(CLI::App& app) {
   dt->add_option("--guidance", d->e.dt.guidance, "Classifier-free guidance scale")->capture_default_str();
   dt->add_option("--max-rows", d->e.dt.max_rows, "Rows per network forward (0: all)")->capture_default_str();
   dt->add_option("--seed", d->e.dt.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
-  dt->add_option("--json", d->json, "Also write the scores as JSON here");
+  dt->add_option("--json", d->f.json, "Also write the scores as JSON here");
   dt->callback([d] {
-    const auto model = load_prior(d->model);
-    const auto evaluator = load_evaluator_or_explain(d->classifier);
-    Progress bar("eval");
-    d->e.progress = bar.callback();
-    const train::DoubleTakeEvalResult r = train::evaluate_double_take(*model, *evaluator, d->e);
-    bar.finish();
-    std::printf("%s", r.table().c_str());
-    nlohmann::json j = r.to_json();
-    j["model"] = d->model, j["classifier"] = d->classifier, j["data"] = d->e.data;
-    write_json(d->json, j);
+    d->e.data = d->f.data;
+    run_eval(d->f, [&](const nn::Mdm& model, const train::Evaluator& ev, ProgressFn progress) {
+      d->e.progress = std::move(progress);
+      return train::evaluate_double_take(model, ev, d->e);
+    });
   });
 }
 
