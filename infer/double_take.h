@@ -12,8 +12,9 @@
 //                covers the handshake).
 //   stitch       interval 0 whole, then each interval without its first h frames (§4.4 step 7).
 //
-// Chunking: `max_rows` bounds the rows of one network forward. The noise is drawn for the whole
-// batch and each row's forward depends on that row alone, so any chunk size gives the same bits.
+// Chunking: `max_rows` bounds the rows of one network forward (default 32; the built-in prior then
+// needs about 0.25 GB plus 6.5 MB per interval, 0.8 GB for 10 minutes). The noise is drawn for the whole batch
+// and each row's forward depends on that row alone, so any chunk size gives the same bits.
 //
 // Letters: K intervals, N canvas frames, F features, h handshake, b blend length.
 #pragma once
@@ -44,7 +45,7 @@ struct DoubleTakeOptions {
   SoftMask mask = SoftMask::kCode;
   float m_hard = 0.85f, m_soft = 0.0f;  // the ramp's ends (the paper's names; the code's values)
   int64_t steps = 0;     // respaced sampling steps (0: the model's default)
-  int64_t max_rows = 0;  // rows per network forward (0: all); guided rows count twice
+  int64_t max_rows = 32;  // rows per network forward (0: all); guided rows count twice
   uint64_t seed = 0;
   ProgressFn progress;
   Tensor* first_take_rows = nullptr;  // when set, receives the first take's rows (K, N, F), normalised

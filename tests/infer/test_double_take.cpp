@@ -130,6 +130,7 @@ TEST_F(DoubleTake, TheSecondTakeChangesOnlyTheBlendFrames) {
 
 TEST_F(DoubleTake, ChunksAndThreadsGiveTheSameBits) {
   DoubleTakeOptions o = options();
+  o.max_rows = 0;  // all rows in one forward
   const std::vector<float> ref = infer::double_take(*model_, intervals(), o).features.to_vector();
   for (int64_t rows : {1, 2, 3, 5}) {
     o.max_rows = rows;
