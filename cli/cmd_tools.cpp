@@ -36,10 +36,12 @@ void add_denoise(CLI::App& app) {
                                             "the parity harness for converted checkpoints");
   cmd->add_option("--checkpoint", o->ckpt, "Model checkpoint (.h5)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--input", o->in, "IN.h5 with x_t [B,T,F], t int64 [B], text_embedding [B,clip_dim], "
-                                    "optional uncond uint8 [B]")
+                                    "optional uncond uint8 [B]; for ComMDM checkpoints also other_x_t, and x_t and "
+                                    "other_x_t are [B,1+T,F] with the canon frame first")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_option("--output", o->out, "OUT.h5 to write x0 [B,T,F] into")->required();
+  cmd->add_option("--output", o->out, "OUT.h5 to write x0 [B,T,F] into (ComMDM: [B,1+T,F], frame 0 the canon "
+                                      "prediction zero-padded)")->required();
   cmd->callback([o] {
     infer::denoise_file(o->ckpt, o->in, o->out);
     std::printf("wrote %s\n", o->out.c_str());

@@ -3,6 +3,7 @@
 
 #include <filesystem>
 
+#include "nn/commdm.h"
 #include "nn/mdm.h"
 #include "tensor/autograd.h"
 #include "tensor/hdf5.h"
@@ -10,14 +11,34 @@
 namespace pm::infer {
 
 void denoise_file(const std::string& checkpoint, const std::string& in, const std::string& out) {
-  std::unique_ptr<nn::Mdm> model = nn::load_mdm(checkpoint);
+  const nn::Checkpoint ck = nn::load_checkpoint(checkpoint);
+  const bool com = nn::ComMdmConfig::is_commdm(ck.config);
+  std::unique_ptr<nn::Mdm> model;
+  nn::ComMdm* commdm = nullptr;
+  if (com) {
+    auto m = nn::commdm_from_checkpoint(ck, checkpoint);
+    commdm = m.get();
+    model = std::move(m);
+  } else {
+    model = nn::mdm_from_checkpoint(ck, checkpoint);
+  }
   model->eval();
   const nn::MdmConfig& c = model->config;
 
   h5::File f = h5::File::open(in);
   Tensor x_t = f.read_tensor("/x_t");
-  PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == c.input_feats(), in, ": x_t must be [B, T, ", c.input_feats(),
-           "] for this model, got ", x_t.shape());
+  const char* layout = com ? "[B, 1+T, " : "[B, T, ";
+  PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == c.input_feats() && (!com || x_t.size(1) >= 2), in, ": x_t must be ",
+           layout, c.input_feats(), "] for this model", com ? " (ComMDM: the canon frame first)" : "", ", got ",
+           x_t.shape());
+  Tensor other;
+  if (com) {
+    PM_CHECK(f.exists("/other_x_t"), in, ": a ComMDM checkpoint needs other_x_t [B, 1+T, ", c.input_feats(),
+             "] (the other person's x_t) beside x_t");
+    other = f.read_tensor("/other_x_t");
+    PM_CHECK(other.shape() == x_t.shape(), in, ": other_x_t must have x_t's shape ", x_t.shape(), ", got ",
+             other.shape());
+  }
   const int64_t B = x_t.size(0);
   IndexTensor t = f.read_int64("/t");
   PM_CHECK(t.shape == Shape{B}, in, ": t must be [", B, "] (one timestep per row of x_t), got ", t.shape);
@@ -41,7 +62,7 @@ void denoise_file(const std::string& checkpoint, const std::string& in, const st
   Tensor x0;
   {
     NoGradGuard no_grad;
-    x0 = model->forward(x_t, t, text, uncond);
+    x0 = com ? commdm->forward_persons({x_t, other}, t, text, uncond, {0})[0] : model->forward(x_t, t, text, uncond);
   }
   // Written beside the target and renamed, so a failure never leaves a half-written OUT.h5.
   const std::string tmp = out + ".tmp";

@@ -3,6 +3,9 @@
 //   IN.h5:  x_t float32 [B, T, F], t int64 [B], text_embedding float32 [B, clip_dim] (before
 //           masking), optional uncond uint8 [B] (1 = unconditional row).
 //   OUT.h5: x0 float32 [B, T, F].
+// For a ComMDM checkpoint, IN.h5 also holds other_x_t, and x_t/other_x_t are [B, 1+T, F] with the
+// canon frame first; OUT.h5's x0 is the current (x_t's) person's [B, 1+T, F], its frame 0 the canon
+// prediction zero-padded.
 #pragma once
 
 #include <string>

@@ -1,20 +1,16 @@
 // MDM's forward pass (spec §1.2). Dimension letters: B, T frames, F features, D width.
 #include "nn/mdm.h"
 
+#include "nn/config_json.h"
+
+#include <algorithm>
 #include <cmath>
 
 namespace pm::nn {
 
 namespace {
 template <class V>
-void read(const nlohmann::json& j, const char* key, V& out) {
-  if (!j.contains(key)) return;
-  try {
-    out = j.at(key).get<V>();
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(std::string("MDM config: key '") + key + "' has the wrong type (" + j.at(key).type_name() + ")");
-  }
-}
+void read(const nlohmann::json& j, const char* key, V& out) { read_config_key(j, key, out, "MDM config"); }
 const char* kKnownKeys[] = {"arch", "latent_dim", "layers", "heads", "ff_size", "dropout", "activation", "njoints",
                             "nfeats", "data_rep", "cond_mode", "dataset", "clip_dim", "cond_mask_prob",
                             "mask_frames", "norm_first", "text_encoder"};
@@ -83,7 +79,8 @@ MdmConfig MdmConfig::from_json(const nlohmann::json& j) {
   return c;
 }
 
-Mdm::Mdm(const MdmConfig& c, Generator& init) : config(c) {
+Mdm::Mdm(const MdmConfig& c, Generator& init, int64_t split_at) : config(c), split(split_at) {
+  PM_CHECK(split_at <= c.layers, "MDM: cannot split ", c.layers, " layers after layer ", split_at);
   const int64_t D = c.latent_dim;
   auto& input_process = register_module("input_process", std::make_unique<ModuleList>());
   pose_embedding = &input_process.add_named("poseEmbedding", std::make_unique<Linear>(c.input_feats(), D, init));
@@ -95,7 +92,14 @@ Mdm::Mdm(const MdmConfig& c, Generator& init) : config(c) {
   lo.dropout = c.dropout;
   lo.activation = parse_activation(c.activation);
   lo.norm_first = c.norm_first;
-  encoder = &register_module("seqTransEncoder", std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers), init));
+  if (split < 0) {
+    encoder = &register_module("seqTransEncoder", std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers), init));
+  } else {
+    encoder_start = &register_module("seqTransEncoder_start",
+                                     std::make_unique<TransformerEncoder>(lo, static_cast<int>(split), init));
+    encoder_end = &register_module("seqTransEncoder_end",
+                                   std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers - split), init));
+  }
   embed_timestep = &register_module("embed_timestep", std::make_unique<TimestepEmbedder>(D, *sequence_pos_encoder, init));
   embed_text = c.cond_mode == "text" ? &register_module("embed_text", std::make_unique<Linear>(c.clip_dim, D, init)) : nullptr;
   auto& output_process = register_module("output_process", std::make_unique<ModuleList>());
@@ -111,30 +115,54 @@ Tensor Mdm::encode_text(const std::vector<std::string>& texts, std::vector<std::
   return text_encoder_->encode(texts, unknown);
 }
 
-Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond,
-                    const std::vector<int64_t>& lengths) const {
+Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B) const {
+  PM_CHECK(t.shape == Shape{B}, "MDM: expected timesteps of shape [", B, "], got ", t.shape);
+  Tensor emb = embed_timestep->forward(t);  // (B, D)
+  if (!embed_text) return emb;
+  PM_CHECK(text.defined() && text.shape() == (Shape{B, config.clip_dim}), "MDM: expected a text embedding of shape [",
+           B, ", ", config.clip_dim, "], got ", text.defined() ? text.shape().str() : "none");
+  PM_CHECK(uncond.empty() || static_cast<int64_t>(uncond.size()) == B, "MDM: expected ", B, " uncond flags, got ",
+           uncond.size());
+  // mask_cond: a row keeps its condition unless forced unconditional or, in training, dropped
+  // with probability cond_mask_prob.
+  Tensor keep = Tensor::ones(Shape{B, 1});
+  if (training() && config.cond_mask_prob > 0.0f) generator().bernoulli(keep.data(), B, 1.0f - config.cond_mask_prob);
+  for (int64_t b = 0; b < static_cast<int64_t>(uncond.size()); ++b)
+    if (uncond[b]) keep.data()[b] = 0.0f;
+  return add(emb, embed_text->forward(mask_mul(text, keep)));
+}
+
+Tensor Mdm::embed_sequence(const Tensor& x_t, const Tensor& emb) const {
   const int64_t F = config.input_feats(), D = config.latent_dim;
   PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == F, "MDM: expected x_t of shape (B, T, ", F, "), got ", x_t.shape());
   const int64_t B = x_t.size(0), T = x_t.size(1);
-  PM_CHECK(t.shape == Shape{B}, "MDM: expected timesteps of shape [", B, "], got ", t.shape);
   PM_CHECK(T + 1 <= sequence_pos_encoder->pe.size(0), "MDM: ", T, " frames exceed the positional table");
-  Tensor emb = embed_timestep->forward(t);  // (B, D)
-  if (embed_text) {
-    PM_CHECK(text.defined() && text.shape() == (Shape{B, config.clip_dim}), "MDM: expected a text embedding of shape [",
-             B, ", ", config.clip_dim, "], got ", text.defined() ? text.shape().str() : "none");
-    PM_CHECK(uncond.empty() || static_cast<int64_t>(uncond.size()) == B, "MDM: expected ", B, " uncond flags, got ",
-             uncond.size());
-    // mask_cond: a row keeps its condition unless forced unconditional or, in training, dropped
-    // with probability cond_mask_prob.
-    Tensor keep = Tensor::ones(Shape{B, 1});
-    if (training() && config.cond_mask_prob > 0.0f) generator().bernoulli(keep.data(), B, 1.0f - config.cond_mask_prob);
-    for (int64_t b = 0; b < static_cast<int64_t>(uncond.size()); ++b)
-      if (uncond[b]) keep.data()[b] = 0.0f;
-    emb = add(emb, embed_text->forward(mask_mul(text, keep)));
-  }
-  Tensor x = pose_embedding->forward(x_t);                           // (B, T, D)
-  Tensor seq = concat({emb.reshape(Shape{B, 1, D}), x}, 1);          // (B, T+1, D)
-  seq = sequence_pos_encoder->forward(seq);
+  PM_CHECK(emb.shape() == (Shape{B, D}), "MDM: expected a condition token of shape [", B, ", ", D, "], got ", emb.shape());
+  Tensor x = pose_embedding->forward(x_t);                                        // (B, T, D)
+  return sequence_pos_encoder->forward(concat({emb.reshape(Shape{B, 1, D}), x}, 1));  // (B, T+1, D)
+}
+
+Tensor Mdm::run_layers(const Tensor& seq, int64_t begin, int64_t end, const Tensor& kpm) const {
+  PM_CHECK(0 <= begin && begin <= end && end <= config.layers, "MDM: layer range [", begin, ", ", end,
+           ") is outside the ", config.layers, " layers");
+  if (encoder) return encoder->forward_range(seq, static_cast<int>(begin), static_cast<int>(end), Tensor(), kpm);
+  Tensor h = seq;
+  if (begin < split)
+    h = encoder_start->forward_range(h, static_cast<int>(begin), static_cast<int>(std::min(end, split)), Tensor(), kpm);
+  if (end > split)
+    h = encoder_end->forward_range(h, static_cast<int>(std::max(begin, split) - split), static_cast<int>(end - split),
+                                   Tensor(), kpm);
+  return h;
+}
+
+Tensor Mdm::output(const Tensor& h) const { return pose_final->forward(narrow(h, 1, 1, h.size(1) - 1)); }
+
+Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond,
+                    const std::vector<int64_t>& lengths) const {
+  const int64_t F = config.input_feats();
+  PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == F, "MDM: expected x_t of shape (B, T, ", F, "), got ", x_t.shape());
+  const int64_t B = x_t.size(0), T = x_t.size(1);
+  const Tensor seq = embed_sequence(x_t, condition(t, text, uncond, B));
   Tensor kpm;
   if (config.mask_frames) {
     PM_CHECK(static_cast<int64_t>(lengths.size()) == B, "MDM: mask_frames needs ", B, " lengths, got ", lengths.size());
@@ -142,8 +170,7 @@ Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text,
     for (int64_t b = 0; b < B; ++b)
       for (int64_t f = lengths[b]; f < T; ++f) kpm.data()[b * (T + 1) + 1 + f] = 1.0f;
   }
-  Tensor h = encoder->forward(seq, Tensor(), kpm);                   // (B, T+1, D)
-  return pose_final->forward(narrow(h, 1, 1, T));                    // (B, T, F)
+  return output(run_layers(seq, 0, config.layers, kpm));  // (B, T, F)
 }
 
 namespace {
@@ -160,8 +187,7 @@ void check_pe_table(const Tensor& stored, const std::string& key, const std::str
 }
 }  // namespace
 
-std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out) {
-  Checkpoint ck = load_checkpoint(path);
+std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string& path) {
   MdmConfig cfg;
   try {
     cfg = MdmConfig::from_json(ck.config);
@@ -175,6 +201,12 @@ std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out) {
     for (const auto& pe_key : Mdm::regenerable_keys())
       if (key == pe_key) check_pe_table(t, key, path);
   // Both names refer to one table; a file holding both keeps the last one read.
+  return m;
+}
+
+std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out) {
+  Checkpoint ck = load_checkpoint(path);
+  auto m = mdm_from_checkpoint(ck, path);
   if (ckpt_out) *ckpt_out = std::move(ck);
   return m;
 }

@@ -42,7 +42,10 @@ struct MdmConfig {
 
 class Mdm : public Module {
  public:
-  Mdm(const MdmConfig& c, Generator& init);
+  // split < 0: one encoder, `seqTransEncoder`. 0 <= split <= layers: the encoder is cut into
+  // `seqTransEncoder_start` (layers [0, split)) and `seqTransEncoder_end` (the rest), as ComMDM
+  // does (spec §5.2); the forward is the same either way.
+  Mdm(const MdmConfig& c, Generator& init, int64_t split = -1);
 
   // x_t (B, T, F); t (B) in [0, 5000); text (B, clip_dim), or undefined for cond_mode "no_cond";
   // uncond (B) 1 = drop the condition for that row (CFG's unconditional half); lengths (B) are
@@ -50,6 +53,16 @@ class Mdm : public Module {
   // also dropped with probability cond_mask_prob.
   Tensor forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond = {},
                  const std::vector<int64_t>& lengths = {}) const;
+
+  // The forward's stages, for models that act between them (ComMDM):
+  // the condition token emb (B, D): timestep embedding plus the masked text embedding;
+  Tensor condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B) const;
+  // [emb; input_process(x_t)] with the positional encoding, (B, T+1, D);
+  Tensor embed_sequence(const Tensor& x_t, const Tensor& emb) const;
+  // encoder layers [begin, end) of all `layers` (split or not);
+  Tensor run_layers(const Tensor& seq, int64_t begin, int64_t end, const Tensor& key_padding_mask = Tensor()) const;
+  // output_process of the frames (the condition token dropped), (B, T, F).
+  Tensor output(const Tensor& h) const;
 
   // Encodes captions with the built-in encoder (recorded on the tape in training). Throws for
   // CLIP models, whose embeddings the caller computes. Unknown words are appended to `unknown`.
@@ -64,7 +77,9 @@ class Mdm : public Module {
   MdmConfig config;
   Linear* pose_embedding;   // input_process.poseEmbedding
   PositionalEncoding* sequence_pos_encoder;
-  TransformerEncoder* encoder;  // seqTransEncoder
+  TransformerEncoder* encoder = nullptr;  // seqTransEncoder (unsplit)
+  TransformerEncoder *encoder_start = nullptr, *encoder_end = nullptr;  // split
+  int64_t split = -1;
   TimestepEmbedder* embed_timestep;
   Linear* embed_text;
   Linear* pose_final;       // output_process.poseFinal
@@ -77,6 +92,8 @@ class Mdm : public Module {
 // loads the state dict strictly, and checks each stored pe table against the formula (allowing
 // the float32-versus-double differences of spec §0, up to 1e-3) or regenerates it when absent.
 std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out = nullptr);
+// The same from a checkpoint already read from `path` (named in errors).
+std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string& path);
 // Writes the model's state dict and config (plus any extra config keys, optimizer state, step).
 void save_mdm(const std::string& path, const Mdm& m, const NamedTensors& optimizer = {}, int64_t step = -1);
 

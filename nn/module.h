@@ -24,7 +24,7 @@ class Module {
   Module& operator=(const Module&) = delete;
 
   // Train (dropout and condition masking on) or eval mode, for this module and all below it.
-  void train(bool on = true);
+  virtual void train(bool on = true);
   void eval() { train(false); }
   bool training() const { return training_; }
 
@@ -61,6 +61,8 @@ class Module {
     children_.emplace_back(name, &ref);
     return ref;
   }
+  // This module's own flag only (not its children's).
+  void set_training_flag(bool on) { training_ = on; }
   // A child owned elsewhere in the tree (PyTorch modules that hold a reference to a sibling).
   void register_shared_module(const std::string& name, Module& m) { children_.emplace_back(name, &m); }
 

@@ -74,6 +74,46 @@ TEST_F(DenoiseFile, TheExecutableReproducesPyTorch) {
   EXPECT_FALSE(fs::exists(path("bad.h5")));
 }
 
+// A ComMDM checkpoint: IN.h5 also holds other_x_t, both [B, 1+T, F] with the canon frame first;
+// x0 is the current person's, which is the first half of the fixture's stacked output.
+TEST_F(DenoiseFile, TheExecutableRunsComMdmCheckpoints) {
+  h5::File fx = h5::File::open(std::string(PM_SOURCE_DIR) + "/tests/parity/fixtures.h5");
+  nn::Checkpoint ck;
+  ck.config = nlohmann::json::parse(fx.get_attr<std::string>("/commdm", "config"));
+  for (const auto& k : fx.list("/commdm/params")) ck.state_dict.emplace_back(k, fx.read_tensor("/commdm/params/" + k));
+  nn::save_checkpoint(path("com.h5"), ck);
+  const Tensor x = fx.read_tensor("/commdm/inputs/x_t");
+  const Tensor both = fx.read_tensor("/commdm/outputs/y");  // (2B, 1+T, F)
+  const Tensor want = both.narrow(0, 0, x.size(0));
+  auto write_in = [&](const std::string& name, bool with_other) {
+    h5::File in = h5::File::create(path(name));
+    in.write("/x_t", x);
+    if (with_other) in.write("/other_x_t", fx.read_tensor("/commdm/inputs/other_x_t"));
+    in.write("/t", fx.read_int64("/commdm/inputs/t"));
+    in.write("/text_embedding", fx.read_tensor("/commdm/inputs/text_embedding"));
+    h5::ByteArray u = fx.read_uint8("/commdm/inputs/uncond");
+    in.write_uint8("/uncond", u.values, u.shape);
+    in.close();
+  };
+  write_in("com_in.h5", true);
+  write_in("com_missing.h5", false);
+  auto run = [&](const std::string& input) {
+    const std::string cmd = std::string(PM_BINARY_DIR) + "/priormdm denoise --checkpoint " + path("com.h5") +
+                            " --input " + path(input) + " --output " + path("com_out.h5") + " > " +
+                            path("com_log.txt") + " 2>&1";
+    return std::system(cmd.c_str());
+  };
+  // Without other_x_t the error says what is missing.
+  EXPECT_NE(run("com_missing.h5"), 0);
+  std::ifstream log(path("com_log.txt"));
+  std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  EXPECT_NE(text.find("other_x_t"), std::string::npos) << text;
+  ASSERT_EQ(run("com_in.h5"), 0);
+  const Tensor got = h5::File::open(path("com_out.h5")).read_tensor("/x0");
+  ASSERT_EQ(got.shape(), want.shape());
+  EXPECT_LT(normwise(got, want), 1e-5);
+}
+
 TEST_F(DenoiseFile, BadInputsSayWhatWasExpected) {
   auto expect_error = [&](const std::function<void(h5::File&)>& write, const std::string& needle) {
     h5::File f = h5::File::create(path("bad_in.h5"));

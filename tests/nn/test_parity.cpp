@@ -14,6 +14,7 @@
 #include <cmath>
 #include <string>
 
+#include "nn/commdm.h"
 #include "nn/layers.h"
 #include "nn/mdm.h"
 #include "tensor/hdf5.h"
@@ -157,6 +158,26 @@ TEST_F(Parity, Mdm) {
   Tensor text = c.input("text_embedding", true);
   h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
   c.check(m, [&] { return m.forward(x, t, text, u.values); }, {{"x_t", x}, {"text_embedding", text}});
+}
+
+// ComMDM: both persons' x0 stacked along the batch (person 0 first), gradients for the block and
+// the inputs only; the frozen prior gets none (PyTorch stores none, and we check ours are absent).
+TEST_F(Parity, ComMdm) {
+  for (const char* name : {"commdm", "commdm_other_cond"}) {
+    Case c(file(), name);
+    nn::ComMdm m(nn::ComMdmConfig::from_json(c.config), init_);
+    Tensor x = c.input("x_t", true), other = c.input("other_x_t", true);
+    IndexTensor t = file().read_int64(c.path("inputs/t"));
+    Tensor text = c.input("text_embedding", true);
+    h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
+    c.check(m, [&] { return concat(m.forward_persons({x, other}, t, text, u.values), 0); },
+            {{"x_t", x}, {"other_x_t", other}, {"text_embedding", text}});
+    for (const auto& [k, p] : m.named_parameters()) {
+      if (k.rfind("multi_person.", 0) != 0) {
+        EXPECT_FALSE(p.grad().defined()) << name << ": frozen " << k << " got a gradient";
+      }
+    }
+  }
 }
 
 TEST_F(Parity, PositionalTableFollowsPyTorchFloat32Recipe) {

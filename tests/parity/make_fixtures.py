@@ -117,6 +117,69 @@ class MDM(torch.nn.Module):
         return out.reshape(nframes, bs, nj, nf).permute(1, 2, 3, 0)
 
 
+# ---- a PyTorch ComMDM written from the spec, section 5.2 --------------------------------------
+class MultiPersonBlock(torch.nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        d = c["latent_dim"]
+        self.func = c["multi_func"]
+        self.canon_agg = torch.nn.Linear(8, d)
+        self.canon_out = torch.nn.Linear(d, 4)
+        if self.func.startswith("in_both"):
+            self.aggregation = torch.nn.Linear(2 * d, d)
+        layer = torch.nn.TransformerEncoderLayer(d, c["multi_heads"], c["multi_ff_size"], 0.1, "gelu")
+        self.model = torch.nn.TransformerEncoder(layer, c["multi_num_layers"])
+
+    def forward(self, cur, other, cur_canon, other_canon):  # (S, B, d), (S, B, d), (B, F, 1, 1)
+        x = self.aggregation(torch.cat((cur, other), dim=-1)) if self.func.startswith("in_both") else other
+        cc = cur_canon.squeeze(-1).permute(2, 0, 1)[..., :4]
+        oc = other_canon.squeeze(-1).permute(2, 0, 1)[..., :4]
+        x = torch.cat((self.canon_agg(torch.cat((cc, oc), dim=-1)), x), dim=0)
+        out = self.model(x)
+        canon, out = out[:1], out[1:]
+        canon = self.canon_out(canon).permute(1, 2, 0).unsqueeze(-1)  # (B, 4, 1, 1)
+        pad = torch.zeros(canon.shape[0], cur_canon.shape[1] - 4, 1, 1)
+        return out, torch.cat((canon, pad), dim=1)
+
+
+class ComMDM(MDM):
+    def __init__(self, c):
+        super().__init__(c)
+        n, d = c["multi_backbone_split"], c["latent_dim"]
+        layer = torch.nn.TransformerEncoderLayer(d, c["heads"], c["ff_size"], c["dropout"], c["activation"])
+        del self.seqTransEncoder
+        self.seqTransEncoder_start = torch.nn.TransformerEncoder(layer, n)
+        self.seqTransEncoder_end = torch.nn.TransformerEncoder(layer, c["layers"] - n)
+        self.multi_person = MultiPersonBlock(c)
+        for name, p in self.named_parameters():  # the prior is frozen
+            p.requires_grad_(name.startswith("multi_person."))
+
+    def forward_one(self, x, other, t, text, uncond):  # x, other (B, F, 1, 1+T)
+        c = self.c
+        canon, x = x[..., :1], x[..., 1:]
+        canon_other, x_other = other[..., :1], other[..., 1:]
+        bs, nj, nf, nframes = x.shape
+        emb = self.embed_timestep(t)
+        keep = (1.0 - uncond.float()).view(bs, 1)
+        emb = emb + self.embed_text(text * keep)
+
+        def embed(m):
+            m = self.input_process.poseEmbedding(m.permute(3, 0, 1, 2).reshape(nframes, bs, nj * nf))
+            return self.sequence_pos_encoder(torch.cat((emb, m), axis=0))
+        mid = self.seqTransEncoder_start(embed(x))
+        mid_other = self.seqTransEncoder_start(embed(x_other))
+        delta, canon_out = self.multi_person(mid, mid_other, canon, canon_other)
+        if c["multi_func"].endswith("out_cur"):
+            mid = mid + delta
+        elif c["multi_func"].endswith("out_cond"):
+            mid = torch.cat((mid[:1] + delta[:1], mid[1:]), dim=0)
+        if c["multi_backbone_split"] < c["layers"]:
+            mid = self.seqTransEncoder_end(mid)
+        out = self.output_process.poseFinal(mid[1:])
+        out = out.reshape(nframes, bs, nj, nf).permute(1, 2, 3, 0)
+        return torch.cat((canon_out, out), dim=-1)
+
+
 def main(path):
     with h5py.File(path, "w") as f:
         f.attrs["format_version"] = FORMAT_VERSION
@@ -197,6 +260,34 @@ def main(path):
         run_case(f, "mdm", "MDM", cfg, mdm, inputs, fwd_mdm,
                  skip=("sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"))
         put(f["mdm"], "pe_head", mdm.sequence_pos_encoder.pe[:256])  # PyTorch's table, first rows
+
+        # ComMDM, small: a split inside the encoder (in_both_out_cur) and one after it (in_other_out_cond).
+        # Output: both persons' x0 (B, 1+T, F) stacked along the batch, person 0 first.
+        for name, split, func in [("commdm", 2, "in_both_out_cur"), ("commdm_other_cond", 3, "in_other_out_cond")]:
+            ccfg = dict(cfg, layers=3, multi_backbone_split=split, multi_func=func, multi_num_layers=2,
+                        predict_6dof=True, multi_heads=4, multi_ff_size=96)
+            torch.manual_seed(7 + split)
+            com = ComMDM(ccfg)
+            with torch.no_grad():  # a block that is not near zero, so its effect is visible
+                for p in com.multi_person.parameters():
+                    if p.dim() == 1:
+                        p.normal_(0, 0.1)
+            T1 = 13
+            x0 = torch.randn(Bm, T1, 263)
+            x1 = torch.randn(Bm, T1, 263)
+            x0[:, 0, 4:] = 0
+            x1[:, 0, 4:] = 0
+            inputs = {"x_t": x0, "other_x_t": x1, "t": torch.tensor([3, 517, 999], dtype=torch.int64),
+                      "text_embedding": torch.randn(Bm, 48), "uncond": torch.tensor([0, 1, 0], dtype=torch.uint8)}
+
+            def fwd_com(m, i):
+                a = i["x_t"].permute(0, 2, 1).unsqueeze(2)
+                b = i["other_x_t"].permute(0, 2, 1).unsqueeze(2)
+                ya = m.forward_one(a, b, i["t"], i["text_embedding"], i["uncond"])
+                yb = m.forward_one(b, a, i["t"], i["text_embedding"], i["uncond"])
+                return torch.cat((ya, yb), dim=0).squeeze(2).permute(0, 2, 1)
+            run_case(f, name, "ComMDM", ccfg, com, inputs, fwd_com,
+                     skip=("sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"))
 
         # AdamW: 10 steps on two parameters from recorded gradients.
         g = f.create_group("adamw")

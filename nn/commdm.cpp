@@ -1,0 +1,217 @@
+// See commdm.h. Dimension letters: P persons, B batch, T frames, F features, D width.
+#include "nn/commdm.h"
+
+#include "nn/config_json.h"
+
+#include <algorithm>
+
+namespace pm::nn {
+
+namespace {
+const char* kComKeys[] = {"multi_backbone_split", "multi_func", "multi_num_layers", "predict_6dof",
+                          "multi_heads",          "multi_ff_size", "multi_dropout", "prior_dropout"};
+
+template <class V>
+void read(const nlohmann::json& j, const char* key, V& out) { read_config_key(j, key, out, "ComMDM config"); }
+
+// The mean of the others' tensors (the other one itself for P = 2, so P = 2 is the original exactly).
+Tensor mean_of_others(const std::vector<Tensor>& xs, size_t p) {
+  Tensor acc;
+  for (size_t q = 0; q < xs.size(); ++q)
+    if (q != p) acc = acc.defined() ? add(acc, xs[q]) : xs[q];
+  return xs.size() == 2 ? acc : mul(acc, 1.0f / static_cast<float>(xs.size() - 1));
+}
+}  // namespace
+
+nlohmann::json ComMdmConfig::to_json() const {
+  nlohmann::json j = prior.to_json();
+  j["multi_backbone_split"] = split;
+  j["multi_func"] = func;
+  j["multi_num_layers"] = layers;
+  j["predict_6dof"] = true;
+  j["multi_heads"] = heads;
+  j["multi_ff_size"] = ff_size;
+  j["multi_dropout"] = dropout;
+  j["prior_dropout"] = prior_dropout;
+  return j;
+}
+
+ComMdmConfig ComMdmConfig::from_json(const nlohmann::json& j) {
+  PM_CHECK(j.is_object(), "ComMDM config: expected a JSON object, got ", j.type_name());
+  nlohmann::json base = j;
+  for (const char* k : kComKeys) base.erase(k);
+  ComMdmConfig c;
+  c.prior = MdmConfig::from_json(base);
+  c.split = c.prior.layers;
+  read(j, "multi_backbone_split", c.split);
+  read(j, "multi_func", c.func);
+  read(j, "multi_num_layers", c.layers);
+  read(j, "multi_heads", c.heads);
+  read(j, "multi_ff_size", c.ff_size);
+  read(j, "multi_dropout", c.dropout);
+  read(j, "prior_dropout", c.prior_dropout);
+  bool six_dof = true;
+  read(j, "predict_6dof", six_dof);
+  PM_CHECK(six_dof, "ComMDM config: predict_6dof must be true (the original crashes without the canon head, spec §5.1)");
+  PM_CHECK(c.split > 0 && c.split <= c.prior.layers, "ComMDM config: multi_backbone_split must be in [1, ",
+           c.prior.layers, "] (the prior's layers), got ", c.split);
+  const std::vector<std::string> funcs = {"in_both_out_cur", "in_both_out_cond", "in_both_out_direct",
+                                          "in_other_out_cur", "in_other_out_cond", "in_other_out_direct"};
+  PM_CHECK(std::find(funcs.begin(), funcs.end(), c.func) != funcs.end(), "ComMDM config: multi_func '", c.func,
+           "' is not one of in_both_out_cur, in_both_out_cond, in_both_out_direct, in_other_out_cur, "
+           "in_other_out_cond, in_other_out_direct");
+  PM_CHECK(c.layers > 0 && c.heads > 0 && c.ff_size > 0 && c.prior.latent_dim % c.heads == 0,
+           "ComMDM config: multi_num_layers, multi_heads and multi_ff_size must be positive, and latent_dim ",
+           c.prior.latent_dim, " a multiple of multi_heads ", c.heads);
+  PM_CHECK(c.dropout >= 0.0f && c.dropout < 1.0f, "ComMDM config: multi_dropout must be in [0, 1), got ", c.dropout);
+  PM_CHECK(c.prior.input_feats() > ComMdm::kCanon, "ComMDM config: the motion needs more than ", ComMdm::kCanon,
+           " features for the canon frame");
+  return c;
+}
+
+MultiPersonBlock::MultiPersonBlock(const ComMdmConfig& c, Generator& init) {
+  const int64_t D = c.prior.latent_dim;
+  // PyTorch registers in this order: canon_agg, canon_out, aggregation, model.
+  canon_agg = &register_module("canon_agg", std::make_unique<Linear>(2 * ComMdm::kCanon, D, init));
+  canon_out = &register_module("canon_out", std::make_unique<Linear>(D, ComMdm::kCanon, init));
+  if (c.in_both()) aggregation = &register_module("aggregation", std::make_unique<Linear>(2 * D, D, init));
+  EncoderLayerOptions lo;
+  lo.d = D;
+  lo.heads = c.heads;
+  lo.ff = c.ff_size;
+  lo.dropout = c.dropout;
+  lo.activation = Activation::gelu;
+  model = &register_module("model", std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers), init));
+}
+
+ComMdm::ComMdm(const ComMdmConfig& c, Generator& init) : Mdm(c.prior, init, c.split), com_config(c) {
+  multi_person = &register_module("multi_person", std::make_unique<MultiPersonBlock>(c, init));
+  freeze_prior();
+}
+
+void ComMdm::freeze_prior() {
+  set_trainable("", false);
+  set_trainable("multi_person.", true);
+}
+
+void ComMdm::train(bool on) {
+  Module::train(on);
+  if (!on || com_config.prior_dropout) return;
+  // Back to eval for everything but the block; the root keeps its flag, so the condition is still
+  // dropped with cond_mask_prob (training, not the prior's dropout).
+  Module::train(false);
+  multi_person->train(true);
+  set_training_flag(true);
+}
+
+std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, const IndexTensor& t, const Tensor& text,
+                                            const std::vector<uint8_t>& uncond, const std::vector<int>& which) const {
+  const int64_t F = config.input_feats(), D = config.latent_dim;
+  const size_t P = x_t.size();
+  PM_CHECK(P >= 2, "ComMDM: expected at least 2 persons, got ", P);
+  for (size_t p = 0; p < P; ++p) {
+    PM_CHECK(x_t[p].ndim() == 3 && x_t[p].size(2) == F && x_t[p].size(1) >= 2, "ComMDM: expected person ", p,
+             "'s x_t of shape (B, 1+T, ", F, ") with the canon frame first, got ", x_t[p].shape());
+    PM_CHECK(x_t[p].shape() == x_t[0].shape(), "ComMDM: every person needs the same shape; person 0 has ",
+             x_t[0].shape(), ", person ", p, " has ", x_t[p].shape());
+  }
+  const int64_t B = x_t[0].size(0), T = x_t[0].size(1) - 1;
+  std::vector<int> out_persons = which;
+  if (out_persons.empty())
+    for (size_t p = 0; p < P; ++p) out_persons.push_back(static_cast<int>(p));
+  for (int p : out_persons) PM_CHECK(p >= 0 && static_cast<size_t>(p) < P, "ComMDM: no person ", p, " of ", P);
+
+  const Tensor emb = condition(t, text, uncond, B);  // one token for every person
+  std::vector<Tensor> mid(P), canon(P);
+  for (size_t p = 0; p < P; ++p) {
+    canon[p] = reshape(narrow(narrow(x_t[p], 1, 0, 1), 2, 0, kCanon), {B, kCanon});
+    mid[p] = run_layers(embed_sequence(narrow(x_t[p], 1, 1, T), emb), 0, split);  // (B, T+1, D)
+  }
+  const std::string out_kind = com_config.out();
+  std::vector<Tensor> out;
+  for (int p : out_persons) {
+    const size_t pp = static_cast<size_t>(p);
+    const Tensor other = mean_of_others(mid, pp);
+    Tensor x = com_config.in_both() ? multi_person->aggregation->forward(concat({mid[pp], other}, 2)) : other;
+    const Tensor c = multi_person->canon_agg->forward(concat({canon[pp], mean_of_others(canon, pp)}, 1));
+    const Tensor y = multi_person->model->forward(concat({reshape(c, {B, 1, D}), x}, 1));  // (B, T+2, D)
+    const Tensor canon_pred = multi_person->canon_out->forward(reshape(narrow(y, 1, 0, 1), {B, D}));  // (B, 4)
+    Tensor h = mid[pp];
+    if (out_kind == "cur") {
+      h = add(h, narrow(y, 1, 1, T + 1));
+    } else if (out_kind == "cond") {
+      h = concat({add(narrow(h, 1, 0, 1), narrow(y, 1, 1, 1)), narrow(h, 1, 1, T)}, 1);
+    }
+    h = run_layers(h, split, config.layers);
+    const Tensor canon_frame = reshape(pad(canon_pred, {0, F - kCanon}), {B, 1, F});
+    out.push_back(concat({canon_frame, output(h)}, 1));  // (B, 1+T, F)
+  }
+  return out;
+}
+
+NamedTensors split_prior_state(const NamedTensors& prior, int64_t split) {
+  const std::string from = "seqTransEncoder.layers.";
+  NamedTensors out;
+  for (const auto& [key, t] : prior) {
+    if (key.rfind(from, 0) != 0) {
+      out.emplace_back(key, t);
+      continue;
+    }
+    const std::string rest = key.substr(from.size());
+    const size_t dot = rest.find('.');
+    PM_CHECK(dot != std::string::npos && dot > 0, "ComMDM: unexpected prior key ", key);
+    const int64_t k = std::stoll(rest.substr(0, dot));
+    const std::string tail = rest.substr(dot);
+    out.emplace_back(k < split ? "seqTransEncoder_start.layers." + std::to_string(k) + tail
+                               : "seqTransEncoder_end.layers." + std::to_string(k - split) + tail,
+                     t);
+  }
+  return out;
+}
+
+std::unique_ptr<ComMdm> commdm_from_prior(const std::string& prior_path, ComMdmConfig c, Generator& init) {
+  Checkpoint ck = load_checkpoint(prior_path);
+  PM_CHECK(!ComMdmConfig::is_commdm(ck.config), prior_path,
+           ": is already a ComMDM checkpoint; expected a single-person prior");
+  try {
+    c.prior = MdmConfig::from_json(ck.config);
+  } catch (const Error& e) {
+    throw Error(prior_path + ": " + e.what());
+  }
+  if (c.split <= 0) c.split = c.prior.layers;
+  PM_CHECK(c.split <= c.prior.layers, prior_path, ": the prior has ", c.prior.layers,
+           " layers; cannot split after layer ", c.split);
+  auto m = std::make_unique<ComMdm>(c, init);
+  // Every prior weight, renamed; the block's parameters keep their fresh values.
+  NamedTensors state = split_prior_state(ck.state_dict, c.split);
+  for (const auto& [key, t] : m->multi_person->state_dict()) state.emplace_back("multi_person." + key, t);
+  m->load_state_dict(state, Mdm::regenerable_keys(), prior_path);
+  m->freeze_prior();
+  return m;
+}
+
+std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck, const std::string& path) {
+  PM_CHECK(ComMdmConfig::is_commdm(ck.config), path,
+           ": not a ComMDM checkpoint (its config has no multi_backbone_split); for a single-person prior use "
+           "`priormdm train commdm --prior ", path, "`");
+  ComMdmConfig c;
+  try {
+    c = ComMdmConfig::from_json(ck.config);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  Generator init(0);  // every parameter is overwritten by the load
+  auto m = std::make_unique<ComMdm>(c, init);
+  m->load_state_dict(ck.state_dict, Mdm::regenerable_keys(), path);
+  m->freeze_prior();
+  return m;
+}
+
+std::unique_ptr<ComMdm> load_commdm(const std::string& path, Checkpoint* ckpt_out) {
+  Checkpoint ck = load_checkpoint(path);
+  auto m = commdm_from_checkpoint(ck, path);
+  if (ckpt_out) *ckpt_out = std::move(ck);
+  return m;
+}
+
+}  // namespace pm::nn

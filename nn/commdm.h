@@ -1,0 +1,97 @@
+// ComMDM (spec §5.2): P copies of one frozen single-person MDM, cut after layer `split`, talk
+// through a slim communication block that reads every person's intermediate activations and adds
+// a correction to each. The block also predicts each person's 4 canon numbers (initial relative
+// pose, frame 0 of the motion).
+//
+// Per person p, with x_t (B, 1+T, F) whose frame 0 is the canon frame:
+//   emb      = time + embed_text(mask_cond(text))          one token, shared by all persons
+//   mid_p    = seqTransEncoder_start(PE([emb; input_process(x_t[:, 1:])]))   (B, T+1, D)
+//   in_both  x = aggregation(cat(mid_p, mean_{q≠p} mid_q))   in_other: x = mean_{q≠p} mid_q
+//   c        = canon_agg(cat(canon_p, mean_{q≠p} canon_q))   canon = x_t[:, 0, :4]
+//   [c'; δ]  = multi_person.model([c; x])                     2-layer post-norm transformer, no PE
+//   out_cur  mid_p += δ (all T+1 positions)   out_cond: position 0 only   out_direct: nothing
+//   x0_p     = [pad(canon_out(c'), F); output_process(seqTransEncoder_end(mid_p)[:, 1:])]
+// With P = 2 the mean over the others is the other person, so this is the original exactly; with
+// P > 2 the same block (trained on pairs) reads the mean of the others.
+//
+// Key names follow §5.4 (the prior's keys with seqTransEncoder.layers.k renamed to
+// seqTransEncoder_start.layers.k for k < split, seqTransEncoder_end.layers.(k − split) otherwise,
+// plus multi_person.*). Config keys follow the original's args: multi_backbone_split,
+// multi_func, multi_num_layers, predict_6dof (must be true), and optionally multi_heads,
+// multi_ff_size (4 and 1024 as in the original) and prior_dropout (ours, below).
+//
+// Dropout inside the frozen prior: off. The original turns it on by accident (TrainLoop's
+// model.train() after step 0, §5.2), so its block trains on activations perturbed in a way that
+// sampling never shows. We keep the frozen prior in eval mode in training, so the block learns to
+// correct exactly the activations it will see when sampling, and the prior's part of the forward is
+// deterministic. `prior_dropout: true` reproduces the original's behaviour.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "nn/mdm.h"
+
+namespace pm::nn {
+
+struct ComMdmConfig {
+  MdmConfig prior;
+  int64_t split = 8;                     // multi_backbone_split, 0 < split <= layers
+  std::string func = "in_both_out_cur";  // multi_func: in_{both,other}_out_{cur,cond,direct}
+  int64_t layers = 2;                    // multi_num_layers
+  int64_t heads = 4, ff_size = 1024;     // multi_heads, multi_ff_size
+  float dropout = 0.1f;                  // the block's own dropout (fixed in the original)
+  bool prior_dropout = false;
+  bool in_both() const { return func.rfind("in_both", 0) == 0; }
+  std::string out() const { return func.substr(func.find("_out_") + 5); }  // cur, cond or direct
+
+  nlohmann::json to_json() const;
+  static bool is_commdm(const nlohmann::json& j) { return j.is_object() && j.contains("multi_backbone_split"); }
+  static ComMdmConfig from_json(const nlohmann::json& j);
+};
+
+class MultiPersonBlock : public Module {
+ public:
+  MultiPersonBlock(const ComMdmConfig& c, Generator& init);
+  Linear* aggregation = nullptr;  // in_both only: (2D -> D)
+  Linear* canon_agg;              // 8 -> D
+  Linear* canon_out;              // D -> 4
+  TransformerEncoder* model;
+};
+
+class ComMdm : public Mdm {
+ public:
+  static constexpr int64_t kCanon = 4;  // canon numbers the block reads and predicts
+
+  ComMdm(const ComMdmConfig& c, Generator& init);
+
+  // x_t: P >= 2 tensors (B, 1+T, F), frame 0 the canon frame; one t, text and uncond for all
+  // persons (the same condition token). Returns each person's x0 (B, 1+T, F), frame 0 the canon
+  // prediction zero-padded. `which` selects the persons whose output is computed (all if empty);
+  // every person's activations are still read.
+  std::vector<Tensor> forward_persons(const std::vector<Tensor>& x_t, const IndexTensor& t, const Tensor& text,
+                                      const std::vector<uint8_t>& uncond = {}, const std::vector<int>& which = {}) const;
+
+  // Train mode for the block; the frozen prior stays in eval mode unless prior_dropout.
+  void train(bool on = true) override;
+
+  // The prior's parameters frozen, the block's trainable (done at construction).
+  void freeze_prior();
+
+  ComMdmConfig com_config;
+  MultiPersonBlock* multi_person;
+};
+
+// A ComMDM from a single-person prior checkpoint (ours or converted): the prior's weights with the
+// split renames, the block freshly initialised from `init`. `c.prior` is replaced by the file's;
+// c.split <= 0 means after the prior's last layer (the original's default 8 for its 8 layers).
+std::unique_ptr<ComMdm> commdm_from_prior(const std::string& prior_path, ComMdmConfig c, Generator& init);
+// A ComMDM checkpoint (config with multi_* keys), loaded strictly; the second form builds it from
+// a checkpoint already read from `path`.
+std::unique_ptr<ComMdm> load_commdm(const std::string& path, Checkpoint* ckpt_out = nullptr);
+std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck, const std::string& path);
+// The renamed state dict of a single-person prior for a ComMDM split after layer `split`.
+NamedTensors split_prior_state(const NamedTensors& prior, int64_t split);
+
+}  // namespace pm::nn

@@ -1,0 +1,215 @@
+// ComMDM beyond parity (tests/nn/test_parity.cpp has the PyTorch fixtures): the original's
+// parameter count and key names at full size, loading a single-person prior with the split
+// renames, the frozen prior (bit-identical after 50 AdamW steps, no gradient computed for it),
+// the prior kept in eval mode in training, P > 2 persons, and config and input errors.
+#include <gtest/gtest.h>
+
+#include <map>
+
+#include "nn/commdm.h"
+#include "nn/optim.h"
+#include "support/expect.h"
+#include "support/gradcheck.h"
+#include "support/temp_dir.h"
+#include "tensor/autograd.h"
+#include "tensor/ops.h"
+
+namespace pm {
+namespace {
+
+nn::ComMdmConfig tiny(int64_t split = 2, const std::string& func = "in_both_out_cur") {
+  nn::ComMdmConfig c;
+  c.prior.latent_dim = 16, c.prior.layers = 3, c.prior.heads = 2, c.prior.ff_size = 24, c.prior.njoints = 9;
+  c.prior.clip_dim = 5;
+  c.split = split, c.func = func, c.heads = 2, c.ff_size = 20;
+  return c;
+}
+
+struct Pair {
+  Tensor a, b, text;
+  IndexTensor t;
+};
+Pair pair(int64_t B, int64_t T1, uint64_t seed) {
+  return {testing::rand_input(Shape{B, T1, 9}, seed, false), testing::rand_input(Shape{B, T1, 9}, seed + 1, false),
+          testing::rand_input(Shape{B, 5}, seed + 2, false), IndexTensor(Shape{B}, std::vector<int64_t>(B, 42))};
+}
+
+std::map<std::string, std::vector<float>> values(const nn::Module& m, bool block) {
+  std::map<std::string, std::vector<float>> out;
+  for (const auto& [k, p] : m.named_parameters())
+    if ((k.rfind("multi_person.", 0) == 0) == block) out[k] = p.to_vector();
+  return out;
+}
+
+TEST(ComMdm, FullSizeHasTheOriginalsTrainableCountAndKeys) {
+  nn::ComMdmConfig c;  // D 512, 8 layers, split 8, in_both_out_cur, 2 block layers, 4 heads, ff 1024
+  Generator init(1);
+  nn::ComMdm m(c, init);
+  EXPECT_EQ(m.num_parameters(true), 4737028);  // spec §5.2
+  EXPECT_EQ(m.num_parameters(), 17880327 + 4737028);
+  std::map<std::string, Shape> keys;
+  for (const auto& [k, t] : m.state_dict()) keys[k] = t.shape();
+  EXPECT_EQ(keys.at("multi_person.aggregation.weight"), (Shape{512, 1024}));
+  EXPECT_EQ(keys.at("multi_person.canon_agg.weight"), (Shape{512, 8}));
+  EXPECT_EQ(keys.at("multi_person.canon_out.weight"), (Shape{4, 512}));
+  EXPECT_EQ(keys.at("multi_person.model.layers.1.linear1.weight"), (Shape{1024, 512}));
+  EXPECT_TRUE(keys.count("seqTransEncoder_start.layers.7.self_attn.in_proj_weight"));
+  for (const auto& [k, s] : keys) {
+    EXPECT_NE(k.rfind("seqTransEncoder_end.", 0), 0u) << k;  // split 8: the end half is empty
+    EXPECT_NE(k.rfind("seqTransEncoder.", 0), 0u) << k;
+  }
+  // in_other has no aggregation.
+  c.func = "in_other_out_cond";
+  nn::ComMdm other(c, init);
+  EXPECT_EQ(other.num_parameters(true), 4737028 - 524800);
+}
+
+TEST(ComMdm, LoadsASinglePersonPriorWithTheSplitRenames) {
+  testing::TempDir dir;
+  const nn::ComMdmConfig c = tiny(2, "in_both_out_direct");
+  Generator init(3);
+  nn::Mdm prior(c.prior, init);
+  nn::save_mdm(dir.file("prior.h5"), prior);
+  Generator block_init(4);
+  auto com = nn::commdm_from_prior(dir.file("prior.h5"), c, block_init);
+  std::map<std::string, std::vector<float>> ours;
+  for (const auto& [k, t] : com->state_dict()) ours[k] = t.to_vector();
+  for (const auto& [k, t] : prior.state_dict()) {
+    std::string key = k;
+    if (k.rfind("seqTransEncoder.layers.2.", 0) == 0) key = "seqTransEncoder_end.layers.0." + k.substr(25);
+    else if (k.rfind("seqTransEncoder.", 0) == 0) key = "seqTransEncoder_start." + k.substr(16);
+    ASSERT_TRUE(ours.count(key)) << key;
+    EXPECT_EQ(ours.at(key), t.to_vector()) << key;
+  }
+  // out_direct adds nothing to the prior's activations, so the frames are the prior's own x0.
+  com->eval();
+  prior.eval();
+  Pair in = pair(2, 7, 10);
+  const std::vector<Tensor> y = com->forward_persons({in.a, in.b}, in.t, in.text);
+  const Tensor want = prior.forward(narrow(in.a, 1, 1, 6), in.t, in.text);
+  EXPECT_EQ(narrow(y[0], 1, 1, 6).to_vector(), want.to_vector());
+  // Frame 0 is the 4 canon numbers, zero-padded.
+  for (int64_t f = nn::ComMdm::kCanon; f < 9; ++f) EXPECT_EQ(y[0].data()[f], 0.0f);
+  EXPECT_NE(y[0].data()[0], 0.0f);
+  // A ComMDM file is not a prior, and a prior is not a ComMDM file.
+  nn::Checkpoint ck;
+  ck.state_dict = com->state_dict(), ck.config = c.to_json();
+  nn::save_checkpoint(dir.file("com.h5"), ck);
+  testing::expect_error([&] { nn::commdm_from_prior(dir.file("com.h5"), c, block_init); }, {"already a ComMDM"});
+  testing::expect_error([&] { nn::load_commdm(dir.file("prior.h5")); }, {"not a ComMDM checkpoint"});
+  EXPECT_EQ(nn::load_commdm(dir.file("com.h5"))->state_dict().size(), com->state_dict().size());
+  nn::ComMdmConfig deep = c;
+  deep.split = 4;
+  testing::expect_error([&] { nn::commdm_from_prior(dir.file("prior.h5"), deep, block_init); },
+                        {"has 3 layers", "after layer 4"});
+}
+
+// 50 AdamW steps on an x0-MSE of the current person: only the block moves, and the prior's
+// parameters never receive a gradient (Parity.ComMdm checks that none is even allocated).
+TEST(ComMdm, TrainingChangesOnlyTheBlock) {
+  nn::ComMdmConfig c = tiny(2);
+  Generator init(5), gen(6);
+  nn::ComMdm m(c, init);
+  m.set_generator(&gen);
+  const auto prior_before = values(m, false), block_before = values(m, true);
+  nn::FlatParameters flat = nn::flatten_parameters(m);
+  nn::AdamW opt(flat, nn::AdamWOptions{1e-3});
+  m.train();
+  for (int step = 0; step < 50; ++step) {
+    Pair in = pair(3, 6, 100 + static_cast<uint64_t>(step));
+    flat.zero_grad();
+    const Tensor x0 = m.forward_persons({in.a, in.b}, in.t, in.text, {}, {0})[0];
+    Tensor loss = mse_loss(x0, in.a);
+    loss.backward();
+    // Every parameter has a slot in the flat gradient buffer; the prior's stay zero.
+    for (const auto& [k, p] : m.named_parameters()) {
+      if (k.rfind("multi_person.", 0) == 0) continue;
+      const std::vector<float> g = p.grad().to_vector();
+      ASSERT_EQ(g, std::vector<float>(g.size(), 0.0f)) << "step " << step << ": " << k;
+    }
+    opt.step();
+  }
+  EXPECT_EQ(values(m, false), prior_before);  // bit-identical prior
+  int moved = 0;
+  for (const auto& [k, v] : values(m, true)) moved += v != block_before.at(k);
+  EXPECT_EQ(moved, static_cast<int>(block_before.size()));
+}
+
+// The frozen prior stays in eval mode in training (no dropout), the block trains; prior_dropout
+// brings the original's behaviour back.
+TEST(ComMdm, FrozenPriorRunsWithoutDropoutUnlessAsked) {
+  nn::ComMdmConfig c = tiny(3, "in_both_out_direct");
+  c.prior.cond_mask_prob = 0.0f;
+  Generator init(7), gen(8);
+  nn::ComMdm m(c, init);
+  m.set_generator(&gen);
+  Pair in = pair(2, 6, 20);
+  m.eval();
+  const Tensor ref = m.forward_persons({in.a, in.b}, in.t, in.text)[0];
+  m.train();
+  EXPECT_TRUE(m.training());
+  EXPECT_TRUE(m.multi_person->training());
+  EXPECT_FALSE(m.sequence_pos_encoder->training());
+  const Tensor a = m.forward_persons({in.a, in.b}, in.t, in.text)[0];
+  // The frames come from the prior alone (out_direct): identical to eval mode. The canon head is
+  // the block's, with dropout: different.
+  EXPECT_EQ(narrow(a, 1, 1, 5).to_vector(), narrow(ref, 1, 1, 5).to_vector());
+  EXPECT_NE(a.data()[0], ref.data()[0]);
+  c.prior_dropout = true;
+  nn::ComMdm orig(c, init);
+  orig.set_generator(&gen);
+  orig.train();
+  EXPECT_TRUE(orig.sequence_pos_encoder->training());
+}
+
+TEST(ComMdm, ThreePersonsReadTheMeanOfTheOthers) {
+  nn::ComMdmConfig c = tiny(2);
+  Generator init(9);
+  nn::ComMdm m(c, init);
+  m.eval();
+  Pair in = pair(2, 5, 30), more = pair(2, 5, 40);
+  const std::vector<Tensor> three = m.forward_persons({in.a, in.b, more.a}, in.t, in.text);
+  ASSERT_EQ(three.size(), 3u);
+  for (const auto& y : three) EXPECT_EQ(y.shape(), (Shape{2, 5, 9}));
+  // Person 2 alone, computed on request, is the same as in the full call.
+  const std::vector<Tensor> only = m.forward_persons({in.a, in.b, more.a}, in.t, in.text, {}, {2});
+  EXPECT_EQ(only[0].to_vector(), three[2].to_vector());
+  // With two persons, each reads exactly the other: swapping the pair swaps the outputs.
+  const std::vector<Tensor> ab = m.forward_persons({in.a, in.b}, in.t, in.text);
+  const std::vector<Tensor> ba = m.forward_persons({in.b, in.a}, in.t, in.text);
+  EXPECT_EQ(ab[0].to_vector(), ba[1].to_vector());
+  EXPECT_EQ(ab[1].to_vector(), ba[0].to_vector());
+  // A third person changes what the first sees.
+  EXPECT_NE(three[0].to_vector(), ab[0].to_vector());
+}
+
+TEST(ComMdm, BadConfigsAndInputsFailClearly) {
+  auto from = [](nlohmann::json j) { return nn::ComMdmConfig::from_json(j); };
+  nlohmann::json j = tiny().to_json();
+  j["multi_backbone_split"] = 9;
+  testing::expect_error([&] { from(j); }, {"multi_backbone_split must be in [1, 3]", "got 9"});
+  j = tiny().to_json();
+  j["multi_func"] = "in_all_out_cur";
+  testing::expect_error([&] { from(j); }, {"multi_func 'in_all_out_cur'"});
+  j = tiny().to_json();
+  j["predict_6dof"] = false;
+  testing::expect_error([&] { from(j); }, {"predict_6dof must be true"});
+  j = tiny().to_json();
+  j["multi_num_layers"] = "two";
+  testing::expect_error([&] { from(j); }, {"multi_num_layers", "wrong type"});
+  EXPECT_EQ(from(tiny().to_json()).to_json(), tiny().to_json());  // round trip
+
+  Generator init(1);
+  nn::ComMdm m(tiny(), init);
+  m.eval();
+  Pair in = pair(2, 5, 50);
+  testing::expect_error([&] { m.forward_persons({in.a}, in.t, in.text); }, {"at least 2 persons"});
+  testing::expect_error([&] { m.forward_persons({in.a, narrow(in.b, 1, 0, 4)}, in.t, in.text); },
+                        {"same shape", "person 1"});
+  testing::expect_error([&] { m.forward_persons({in.a, in.b}, in.t, in.text, {}, {2}); }, {"no person 2 of 2"});
+  testing::expect_error([&] { m.forward_persons({narrow(in.a, 1, 0, 1), narrow(in.b, 1, 0, 1)}, in.t, in.text); },
+                        {"canon frame first"});
+}
+
+}  // namespace
+}  // namespace pm
