@@ -1,6 +1,7 @@
 // `priormdm train prior`: train an MDM prior (with the built-in text encoder) on a HumanML3D-layout
 // folder, with a progress bar, atomic checkpoints and exact resume; `priormdm train classifier`:
-// the evaluator's motion classifier on a corpus's action families (families.txt).
+// the evaluator's motion classifier on a corpus's action families (families.txt); `priormdm train
+// commdm`: ComMDM's communication block on two-person sequences, the prior frozen.
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -8,6 +9,7 @@
 #include "cli/commands.h"
 #include "cli/progress.h"
 #include "train/train_classifier.h"
+#include "train/train_commdm.h"
 #include "train/train_prior.h"
 
 namespace pm::cli {
@@ -68,6 +70,44 @@ void add_train(CLI::App& app) {
     const train::ClassifierResult r = train::train_classifier(*c);
     bar.finish();
     std::printf("wrote %s (loss %.4f, validation accuracy %.1f %%)\n", c->out.c_str(), r.loss, 100 * r.val_accuracy);
+  });
+
+  auto m = std::make_shared<train::ComMdmTrainOptions>();
+  m->prior = default_model_path();
+  m->block.split = 0;  // 0: after the prior's last layer
+  auto* com = train->add_subcommand("commdm", "Train ComMDM's communication block on two-person sequences, the prior "
+                                              "frozen (spec §5.5)");
+  com->add_option("--prior", m->prior, "Single-person prior checkpoint (a fresh run)")->capture_default_str();
+  com->add_option("--data", m->data, "Two-person corpus folder (e.g. from `priormdm dataset synth --two-person`)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  com->add_option("--splits", m->splits, "Comma-separated splits to train on")->capture_default_str();
+  com->add_option("--mode", m->mode, "text (captions, CFG dropout) or prefix (unconditional, prefix completion)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"text", "prefix"}));
+  com->add_option("--out", m->out, "Checkpoint to write (.h5); the loss log goes beside it")->required();
+  com->add_flag("--resume", m->resume, "Continue from --out (weights, optimizer state and step)");
+  com->add_option("--split", m->block.split, "Cut the prior after this layer (0: after its last, as the original's 8)")
+      ->capture_default_str();
+  com->add_option("--func", m->block.func, "Communication IO: in_{both,other}_out_{cur,cond,direct}")->capture_default_str();
+  com->add_option("--com-layers", m->block.layers, "Layers of the block's transformer")->capture_default_str();
+  com->add_option("--com-heads", m->block.heads, "Heads of the block's transformer")->capture_default_str();
+  com->add_option("--com-ff-size", m->block.ff_size, "Feed-forward width of the block's transformer")->capture_default_str();
+  com->add_flag("--prior-dropout", m->block.prior_dropout, "Dropout inside the frozen prior too (the original's accident)");
+  com->add_option("--max-train", m->max_train, "Train on the first N sequences only, with their mirrors (0: all)")
+      ->capture_default_str();
+  com->add_option("--steps", m->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_option("--batch", m->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_option("--lr", m->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_option("--save-every", m->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_option("--seed", m->seed, "Seed of every random draw")->capture_default_str();
+  com->callback([m] {
+    Progress bar("train");
+    m->progress = bar.callback();
+    const train::TrainResult r = train::train_commdm(*m);
+    bar.finish();
+    std::printf("wrote %s at step %lld (loss %.4f); loss log %s.loss.csv\n", m->out.c_str(),
+                static_cast<long long>(r.step), r.loss, m->out.c_str());
   });
 }
 

@@ -200,6 +200,20 @@ TwoPersonDataset::TwoPersonDataset(const std::string& root, const std::vector<st
     }
   }
   PM_CHECK(!seqs_.empty(), root, ": no two-person sequence of at least ", min_frames, " frames (", skipped_, " shorter ones skipped)");
+  if (opt.max_sequences > 0) {
+    // The first N sequences by name, each with its mirror.
+    std::vector<std::string> bases;
+    for (const auto& q : seqs_) {
+      const std::string b = ends_with(q.name, "_M") ? q.name.substr(0, q.name.size() - 2) : q.name;
+      if (std::find(bases.begin(), bases.end(), b) == bases.end()) bases.push_back(b);
+    }
+    std::sort(bases.begin(), bases.end());
+    bases.resize(std::min<size_t>(bases.size(), static_cast<size_t>(opt.max_sequences)));
+    std::erase_if(seqs_, [&](const Sequence& q) {
+      const std::string b = ends_with(q.name, "_M") ? q.name.substr(0, q.name.size() - 2) : q.name;
+      return std::find(bases.begin(), bases.end(), b) == bases.end();
+    });
+  }
 }
 
 const TwoPersonDataset::Sequence& TwoPersonDataset::sequence(int64_t seq) const {

@@ -68,6 +68,7 @@ struct TwoPersonOptions {
   int64_t unit_length = 4;
   int64_t captions = 5;  // required per sequence in train and validation
   bool mirrored = true;  // also load <seq>_p0_M / _p1_M where present (they share <seq>_p0.txt)
+  int64_t max_sequences = 0;  // keep the first N sequences by name, with their mirrors (0: all)
   std::string mean_path;  // empty: <root>/Mean.npy (the HumanML3D statistics)
   std::string std_path;   // empty: <root>/Std.npy
 };

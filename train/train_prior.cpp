@@ -11,18 +11,11 @@
 #include "data/humanml_dataset.h"
 #include "nn/optim.h"
 #include "tensor/ops.h"
+#include "train/train_loop.h"
 
 namespace pm::train {
 
 namespace {
-
-// Independent counter streams of one seed: stream s of step k starts at counter (k·8 + s)·2^32.
-Generator stream(uint64_t seed, int64_t step, int s) {
-  Generator g(seed);
-  g.set_state(seed, (static_cast<uint64_t>(step) * 8 + static_cast<uint64_t>(s)) << 32);
-  return g;
-}
-enum Stream { kData = 0, kTimestep = 1, kNoise = 2, kDropout = 3 };
 
 struct StepBatch {
   data::HumanMLDataset::Batch batch;
@@ -41,29 +34,6 @@ StepBatch make_batch(const data::HumanMLDataset& ds, const PriorTrainOptions& op
   for (int64_t i = 0; i < opt.batch; ++i) b.t.push_back(static_cast<int64_t>(data::uniform_below(t_rng, steps_T)));
   b.noise = Tensor::randn(b.batch.motion.shape(), noise_rng);
   return b;
-}
-
-void write_log(const std::string& path, const std::vector<std::pair<int64_t, double>>& rows, bool append) {
-  std::ofstream f(path, append ? std::ios::app : std::ios::trunc);
-  PM_CHECK(f.good(), "train: cannot write the loss log ", path);
-  if (!append) f << "step,loss\n";
-  for (const auto& [s, l] : rows) f << s << "," << l << "\n";
-}
-
-// The log rows of a resumed run up to its step (the rows after it belong to a lost future).
-std::vector<std::pair<int64_t, double>> read_log(const std::string& path, int64_t up_to) {
-  std::vector<std::pair<int64_t, double>> rows;
-  std::ifstream f(path);
-  std::string line;
-  std::getline(f, line);  // header
-  while (std::getline(f, line)) {
-    std::istringstream ss(line);
-    int64_t s = 0;
-    char comma = 0;
-    double l = 0;
-    if (ss >> s >> comma >> l && s <= up_to) rows.emplace_back(s, l);
-  }
-  return rows;
 }
 
 }  // namespace
@@ -161,14 +131,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     adam.step();
     ++step;
     result = {step, loss.item()};
-    PM_CHECK(std::isfinite(result.loss), "train prior: the loss became ", result.loss, " at step ", step);
-    pending.emplace_back(step, result.loss);
-    if (opt.progress) {
-      char info[48];
-      std::snprintf(info, sizeof info, "loss %.4f", result.loss);
-      opt.progress(step, opt.steps, info);
-    }
-    if (step % opt.save_every == 0 || step == opt.steps) save(step);
+    finish_step("train prior", step, result.loss, opt.steps, opt.save_every, pending, opt.progress, save);
   }
   return result;
 }

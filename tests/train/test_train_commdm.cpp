@@ -1,0 +1,115 @@
+// Training ComMDM's block end to end on a tiny two-person corpus and a tiny prior: the checkpoint
+// holds the prior bit for bit (renamed) and a changed block, a resumed run equals a straight one,
+// --max-train keeps N sequences with their mirrors, prefix mode trains too, and bad input fails
+// with a clear message.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <map>
+
+#include "data/synth/corpus.h"
+#include "data/two_person_dataset.h"
+#include "nn/commdm.h"
+#include "support/expect.h"
+#include "support/temp_dir.h"
+#include "train/train_commdm.h"
+
+namespace pm {
+namespace {
+
+class TrainComMdm : public testing::TempDirTest {
+ protected:
+  void SetUp() override {
+    data::synth::SynthOptions s;
+    s.seed = 3, s.two_person = true, s.out = path("pairs");
+    s.train_pairs = 4, s.val_pairs = 1, s.test_pairs = 1;
+    data::synth::synthesize_corpus(s);
+    nn::MdmConfig c;
+    c.latent_dim = 16, c.layers = 2, c.heads = 2, c.ff_size = 24, c.clip_dim = 8;
+    nn::BuiltinTextOptions t;
+    t.vocab = {"a", "and", "other", "people", "person", "the", "two"};
+    t.output_dim = 8;
+    c.text_encoder = t.to_json();
+    Generator init(1);
+    prior_ = std::make_unique<nn::Mdm>(c, init);
+    nn::save_mdm(path("prior.h5"), *prior_);
+  }
+  train::ComMdmTrainOptions options(const std::string& name, int64_t steps) const {
+    train::ComMdmTrainOptions o;
+    o.prior = path("prior.h5");
+    o.data = path("pairs");
+    o.out = path(name);
+    o.block.split = 1, o.block.heads = 2, o.block.ff_size = 20;
+    o.batch = 3, o.steps = steps, o.save_every = 4, o.lr = 1e-3, o.seed = 9;
+    return o;
+  }
+  std::unique_ptr<nn::Mdm> prior_;
+};
+
+std::map<std::string, std::vector<float>> tensors(const nn::NamedTensors& s) {
+  std::map<std::string, std::vector<float>> out;
+  for (const auto& [k, t] : s) out[k] = t.to_vector();
+  return out;
+}
+
+TEST_F(TrainComMdm, OnlyTheBlockChangesAndResumeIsExact) {
+  const train::ComMdmTrainOptions straight = options("straight.h5", 10);
+  const train::TrainResult r = train::train_commdm(straight);
+  EXPECT_EQ(r.step, 10);
+  nn::Checkpoint a = nn::load_checkpoint(straight.out);
+  const auto trained = tensors(a.state_dict);
+  const auto prior = tensors(nn::split_prior_state(prior_->state_dict(), 1));
+  for (const auto& [k, v] : prior) {
+    ASSERT_TRUE(trained.count(k)) << k;
+    EXPECT_EQ(trained.at(k), v) << k << " changed";  // bit-identical frozen prior
+  }
+  Generator block_init(9 ^ 0xC0FFEE1234567ull);  // the trainer's initialisation of the block
+  auto fresh = nn::commdm_from_prior(path("prior.h5"), straight.block, block_init);
+  int changed = 0, block = 0;
+  for (const auto& [k, v] : tensors(fresh->state_dict()))
+    if (k.rfind("multi_person.", 0) == 0) ++block, changed += trained.at(k) != v;
+  EXPECT_EQ(changed, block);
+  EXPECT_EQ(a.config.at("multi_backbone_split"), 1);
+  // Only the block has optimizer state.
+  for (const auto& [k, v] : a.optimizer) EXPECT_EQ(k.rfind("multi_person.", 0), 0u) << k;
+
+  train::ComMdmTrainOptions half = options("resumed.h5", 6);
+  train::train_commdm(half);
+  half.steps = 10, half.resume = true;
+  train::train_commdm(half);
+  nn::Checkpoint b = nn::load_checkpoint(half.out);
+  EXPECT_EQ(b.step, 10);
+  EXPECT_EQ(tensors(b.state_dict), trained);
+  EXPECT_EQ(tensors(b.optimizer), tensors(a.optimizer));
+}
+
+TEST_F(TrainComMdm, PrefixModeAndMaxTrain) {
+  train::ComMdmTrainOptions o = options("prefix.h5", 3);
+  o.mode = "prefix";
+  o.max_train = 2;
+  EXPECT_TRUE(std::isfinite(train::train_commdm(o).loss));
+  const nn::Checkpoint ck = nn::load_checkpoint(o.out);
+  EXPECT_EQ(ck.config.at("cond_mask_prob"), 1.0f);  // unconditional, as the original hard-codes
+  EXPECT_EQ(ck.config.at("train_commdm").at("sequences"), 4);  // 2 sequences and their mirrors
+  data::TwoPersonOptions d;
+  d.max_sequences = 1;
+  EXPECT_EQ(data::TwoPersonDataset(path("pairs"), {"train"}, d).num_sequences(), 2);
+}
+
+TEST_F(TrainComMdm, BadInputFailsClearly) {
+  train::ComMdmTrainOptions o = options("bad.h5", 2);
+  o.mode = "dance";
+  testing::expect_error([&] { train::train_commdm(o); }, {"--mode must be text or prefix", "dance"});
+  o = options("bad.h5", 2);
+  o.block.split = 5;
+  testing::expect_error([&] { train::train_commdm(o); }, {"has 2 layers", "after layer 5"});
+  o = options("bad.h5", 2);
+  o.resume = true;
+  testing::expect_error([&] { train::train_commdm(o); }, {"bad.h5"});
+  o = options("bad.h5", 2);
+  o.prior = path("pairs/Mean.npy");
+  testing::expect_error([&] { train::train_commdm(o); }, {"Mean.npy"});
+}
+
+}  // namespace
+}  // namespace pm

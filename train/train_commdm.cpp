@@ -1,0 +1,163 @@
+// The ComMDM block's training loop (see train_commdm.h).
+#include "train/train_commdm.h"
+
+#include <cmath>
+#include <future>
+#include <sstream>
+
+#include "data/humanml_dataset.h"
+#include "data/two_person_dataset.h"
+#include "nn/optim.h"
+#include "tensor/ops.h"
+#include "train/train_loop.h"
+
+namespace pm::train {
+
+namespace {
+
+struct StepBatch {
+  data::TwoPersonDataset::Batch batch;
+  std::vector<int64_t> t;
+  Tensor noise, other_noise;
+};
+
+StepBatch make_batch(const data::TwoPersonDataset& ds, const ComMdmTrainOptions& opt, int64_t step, int64_t steps_T) {
+  const int64_t per_epoch = std::max<int64_t>(1, ds.size() / opt.batch);
+  const int64_t epoch = step / per_epoch, at = step % per_epoch;
+  const std::vector<int64_t> order = ds.epoch_order(opt.seed, epoch);
+  Generator data_rng = stream(opt.seed, step, kData), t_rng = stream(opt.seed, step, kTimestep),
+            noise_rng = stream(opt.seed, step, kNoise), other_rng = stream(opt.seed, step, kOtherNoise);
+  std::vector<int64_t> idx(static_cast<size_t>(opt.batch));
+  for (int64_t i = 0; i < opt.batch; ++i) idx[static_cast<size_t>(i)] = order[static_cast<size_t>((at * opt.batch + i) % ds.size())];
+  StepBatch b;
+  b.batch = ds.sample_batch(idx, data_rng);
+  for (int64_t i = 0; i < opt.batch; ++i) b.t.push_back(static_cast<int64_t>(data::uniform_below(t_rng, steps_T)));
+  b.noise = Tensor::randn(b.batch.motion.shape(), noise_rng);
+  b.other_noise = Tensor::randn(b.batch.other_motion.shape(), other_rng);
+  return b;
+}
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string part;
+  while (std::getline(ss, part, ','))
+    if (!part.empty()) out.push_back(part);
+  return out;
+}
+
+}  // namespace
+
+TrainResult train_commdm(const ComMdmTrainOptions& opt) {
+  PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, "train commdm: batch, steps and save_every must be positive");
+  PM_CHECK(!opt.out.empty(), "train commdm: an output checkpoint path is required");
+  PM_CHECK(opt.mode == "text" || opt.mode == "prefix", "train commdm: --mode must be text or prefix, got '", opt.mode, "'");
+  PM_CHECK(opt.max_train >= 0, "train commdm: --max-train must be >= 0, got ", opt.max_train);
+  data::TwoPersonOptions dopt;
+  dopt.mode = opt.mode == "text" ? data::TwoPersonMode::text : data::TwoPersonMode::prefix;
+  dopt.max_sequences = opt.max_train;
+  PM_CHECK(opt.mode == "text" || (opt.prefix >= 0 && opt.prefix < dopt.prefix_frames), "train commdm: the prefix must be in [0, ",
+           dopt.prefix_frames, "), got ", opt.prefix);
+  data::TwoPersonDataset ds(opt.data, split_list(opt.splits), dopt);
+
+  std::unique_ptr<nn::ComMdm> model;
+  nn::Checkpoint resumed;
+  int64_t step = 0;
+  std::vector<std::pair<int64_t, double>> log_rows;
+  if (opt.resume) {
+    model = nn::load_commdm(opt.out, &resumed);
+    PM_CHECK(resumed.step >= 0, "train commdm: ", opt.out, " has no training step to resume from");
+    step = resumed.step;
+    log_rows = read_log(opt.out + ".loss.csv", step);
+  } else {
+    PM_CHECK(!opt.prior.empty(), "train commdm: a fresh run needs --prior (a single-person checkpoint)");
+    Generator init(opt.seed ^ 0xC0FFEE1234567ull);
+    model = nn::commdm_from_prior(opt.prior, opt.block, init);
+    if (opt.mode == "prefix") model->config.cond_mask_prob = 1.0f;  // fully unconditional (§5.5)
+    model->com_config.prior = model->config;
+    model->config.extra["train_commdm"] = {{"mode", opt.mode}, {"prefix", opt.prefix}, {"prior", opt.prior},
+                                           {"max_train", opt.max_train}, {"sequences", ds.num_sequences()}};
+  }
+  const nn::MdmConfig& mc = model->config;
+  infer::DiffusionConfig dc;
+  dc.steps = mc.extra.value("diffusion_steps", int64_t{1000});
+  dc.schedule = mc.extra.value("noise_schedule", std::string("cosine"));
+  dc.sigma_small = mc.extra.value("sigma_small", true);
+  const infer::GaussianDiffusion diffusion(dc);
+  const bool builtin_text = model->has_builtin_text_encoder();
+  PM_CHECK(opt.mode == "prefix" || builtin_text,
+           "train commdm: text mode needs the prior's built-in text encoder (CLIP models come in step 9)");
+
+  // AdamW over the block only: the prior's parameters get no state and no work.
+  nn::FlatParameters flat = nn::flatten_parameters(*model->multi_person);
+  nn::AdamWOptions ao;
+  ao.lr = opt.lr;
+  nn::AdamW adam(flat, ao);
+  if (opt.resume) {
+    nn::NamedTensors state;
+    for (const auto& [k, v] : resumed.optimizer)  // saved under the model's names
+      if (k.rfind("multi_person.", 0) == 0) state.emplace_back(k.substr(13), v);
+    adam.load_state(state, step);
+  }
+  Generator dropout_rng(0);
+  model->set_generator(&dropout_rng);
+  model->train();
+
+  const std::string log_path = opt.out + ".loss.csv";
+  write_log(log_path, log_rows, false);
+  std::vector<std::pair<int64_t, double>> pending;
+  auto save = [&](int64_t at) {
+    nn::Checkpoint ck;
+    ck.state_dict = model->state_dict();
+    nn::ComMdmConfig cc = model->com_config;
+    cc.prior = model->config;
+    ck.config = cc.to_json();
+    for (const auto& [k, v] : adam.state()) ck.optimizer.emplace_back("multi_person." + k, v);
+    ck.step = at;
+    nn::save_checkpoint(opt.out, ck);
+    write_log(log_path, pending, true);
+    pending.clear();
+  };
+  TrainResult result{step, NAN};
+  if (opt.progress) opt.progress(step, opt.steps, step ? "resumed" : "");
+  std::future<StepBatch> next;
+  auto launch = [&](int64_t at) {
+    return std::async(std::launch::async, make_batch, std::cref(ds), std::cref(opt), at, diffusion.num_steps());
+  };
+  if (step < opt.steps) next = launch(step);
+  while (step < opt.steps) {
+    StepBatch b = next.get();
+    if (step + 1 < opt.steps) next = launch(step + 1);
+    dropout_rng = stream(opt.seed, step, kDropout);
+    flat.zero_grad();
+    const data::TwoPersonDataset::Batch& d = b.batch;
+    const int64_t B = d.motion.size(0), T1 = d.motion.size(1);
+    Tensor keep;  // prefix mode: canon + prefix frames are noise-filtered (§5.5)
+    if (opt.mode == "prefix") {
+      keep = Tensor::zeros(Shape{B, T1, 1});
+      for (int64_t i = 0; i < B; ++i)
+        for (int64_t f = 0; f <= opt.prefix && f < T1; ++f) keep.data()[i * T1 + f] = 1.0f;
+    }
+    const Tensor x_t = diffusion.q_sample(d.motion, b.t, b.noise, keep);
+    const Tensor other_t = diffusion.q_sample(d.other_motion, b.t, b.other_noise, keep);
+    Tensor text;
+    std::vector<uint8_t> uncond;
+    {
+      NoGradGuard no_grad;  // the text encoder is part of the frozen prior
+      if (builtin_text) text = model->encode_text(d.texts);
+      else text = Tensor::zeros(Shape{B, mc.clip_dim});  // prefix mode: every row is unconditional
+    }
+    if (opt.mode == "prefix") uncond.assign(static_cast<size_t>(B), 1);
+    const IndexTensor tt(Shape{B}, b.t);
+    const Tensor x0_hat = model->forward_persons({x_t, other_t}, tt, text, uncond, {0})[0];
+    Tensor loss = masked_l2(x0_hat, d.motion, d.mask);
+    loss.backward();
+    adam.step();
+    ++step;
+    result = {step, loss.item()};
+    finish_step("train commdm", step, result.loss, opt.steps, opt.save_every, pending, opt.progress, save);
+  }
+  return result;
+}
+
+}  // namespace pm::train

@@ -1,0 +1,43 @@
+// Training the ComMDM communication block on a few two-person sequences (spec §5.5): both persons
+// noised with the same t and independent noise, a random person "current" (the reader's draw),
+// the masked x0-MSE of the current person over all 1+T frames (the canon frame's target is zero
+// beyond its 4 values), AdamW on the block's parameters only; the prior stays frozen and, unless
+// prior_dropout, in eval mode (nn/commdm.h says why).
+//   text mode   the caption conditions both persons; condition dropout at the prior's cond_mask_prob.
+//   prefix mode unconditional (cond_mask_prob 1, as the original hard-codes), and the first
+//               1 + prefix frames (canon + 20) of both persons are noise-filtered: only scaled by √ᾱ_t.
+// Checkpoints (the whole ComMDM: prior and block, as the original saves) every save_every steps,
+// atomically, with the optimizer state; resume is exact, as in train_prior.h.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "infer/diffusion.h"
+#include "nn/commdm.h"
+#include "tensor/progress.h"
+#include "train/train_prior.h"
+
+namespace pm::train {
+
+struct ComMdmTrainOptions {
+  std::string prior;  // single-person prior checkpoint (a fresh run)
+  std::string data;   // two-person corpus folder (new_joint_vecs/<split>, canon_data, text)
+  std::string splits = "train";  // comma-separated
+  std::string mode = "text";     // text or prefix
+  std::string out;    // checkpoint to write; the loss log goes to out + ".loss.csv"
+  bool resume = false;
+  nn::ComMdmConfig block;  // split, func, layers, heads, ff_size, prior_dropout (prior: from the file)
+  int64_t max_train = 0;   // use only the first N sequences (0: all)
+  int64_t prefix = 20;     // prefix mode: known frames after the canon frame
+  int64_t batch = 64;
+  int64_t steps = 1000;
+  double lr = 1e-4;
+  int64_t save_every = 500;
+  uint64_t seed = 0;
+  ProgressFn progress;
+};
+
+TrainResult train_commdm(const ComMdmTrainOptions& opt);
+
+}  // namespace pm::train
