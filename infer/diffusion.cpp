@@ -63,7 +63,15 @@ Tensor rowwise(const Tensor& x, const std::vector<float>& a, const Tensor& y, co
 Tensor filtered(const Tensor& noise, const Tensor& keep) {
   if (!keep.defined()) return noise;
   const int64_t n = noise.numel(), k = keep.numel();
-  PM_CHECK(k > 0 && n % k == 0, "diffusion: a mask of shape ", keep.shape(), " does not broadcast to ", noise.shape());
+  // keep's dims, leading 1s dropped, must be the trailing dims of noise: a mask such as (B, T, 1)
+  // has a dividing size but would land on the wrong elements.
+  int64_t lead = 0;
+  while (lead < keep.ndim() - 1 && keep.size(static_cast<int>(lead)) == 1) ++lead;
+  bool trailing = keep.ndim() - lead <= noise.ndim();
+  for (int64_t d = lead; trailing && d < keep.ndim(); ++d)
+    trailing = keep.size(static_cast<int>(d)) == noise.size(static_cast<int>(noise.ndim() - keep.ndim() + d));
+  PM_CHECK(k > 0 && trailing, "diffusion: a mask of shape ", keep.shape(), " does not broadcast to ", noise.shape(),
+           " (expected the trailing dims of x, such as (T, F) or (1, T, F))");
   Tensor out = Tensor::empty(noise.shape());
   for (int64_t i = 0; i < n; ++i) out.data()[i] = noise.data()[i] * (1.0f - keep.data()[i % k]);
   return out;

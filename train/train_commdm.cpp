@@ -1,6 +1,7 @@
 // The ComMDM block's training loop (see train_commdm.h).
 #include "train/train_commdm.h"
 
+#include <algorithm>
 #include <cmath>
 #include <future>
 #include <sstream>
@@ -132,11 +133,11 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     flat.zero_grad();
     const data::TwoPersonDataset::Batch& d = b.batch;
     const int64_t B = d.motion.size(0), T1 = d.motion.size(1);
-    Tensor keep;  // prefix mode: canon + prefix frames are noise-filtered (§5.5)
+    Tensor keep;  // prefix mode: canon + prefix frames are noise-filtered (§5.5), (1, 1+T, F)
     if (opt.mode == "prefix") {
-      keep = Tensor::zeros(Shape{B, T1, 1});
-      for (int64_t i = 0; i < B; ++i)
-        for (int64_t f = 0; f <= opt.prefix && f < T1; ++f) keep.data()[i * T1 + f] = 1.0f;
+      const int64_t F = d.motion.size(2);
+      keep = Tensor::zeros(Shape{1, T1, F});
+      std::fill_n(keep.data(), std::min(opt.prefix + 1, T1) * F, 1.0f);
     }
     const Tensor x_t = diffusion.q_sample(d.motion, b.t, b.noise, keep);
     const Tensor other_t = diffusion.q_sample(d.other_motion, b.t, b.other_noise, keep);

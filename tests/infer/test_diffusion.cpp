@@ -110,6 +110,10 @@ TEST(Diffusion, QSampleMomentsAndFiltering) {
   Tensor xf = d.q_sample(x0, {0, 499}, noise, keep);
   EXPECT_FLOAT_EQ(xf.data()[n + 7], static_cast<float>(std::sqrt(d.alpha_bar(499))));
   EXPECT_EQ(xf.data()[n + 8], xt.data()[n + 8]);
+  // A mask must match x's trailing dims: (2, 1) divides x's size but would land on the wrong entries.
+  EXPECT_EQ(d.q_sample(x0, {0, 499}, noise, keep.reshape(Shape{1, n})).to_vector(), xf.to_vector());
+  testing::expect_error([&] { d.q_sample(x0, {0, 499}, noise, Tensor::ones(Shape{2, 1})); },
+                        {"does not broadcast", "trailing dims"});
   testing::expect_error([&] { d.q_sample(x0, {0}, noise); }, {"2 timesteps"});
   testing::expect_error([&] { d.q_sample(x0, {0, 1000}, noise); }, {"1000"});
 }
