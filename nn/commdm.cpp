@@ -53,20 +53,26 @@ ComMdmConfig ComMdmConfig::from_json(const nlohmann::json& j) {
   bool six_dof = true;
   read(j, "predict_6dof", six_dof);
   PM_CHECK(six_dof, "ComMDM config: predict_6dof must be true (the original crashes without the canon head, spec §5.1)");
-  PM_CHECK(c.split > 0 && c.split <= c.prior.layers, "ComMDM config: multi_backbone_split must be in [1, ",
-           c.prior.layers, "] (the prior's layers), got ", c.split);
+  c.validate();
+  return c;
+}
+
+void ComMdmConfig::validate() const {
+  PM_CHECK(split > 0 && split <= prior.layers, "ComMDM config: multi_backbone_split must be in [1, ",
+           prior.layers, "] (the prior's layers), got ", split);
   const std::vector<std::string> funcs = {"in_both_out_cur", "in_both_out_cond", "in_both_out_direct",
                                           "in_other_out_cur", "in_other_out_cond", "in_other_out_direct"};
-  PM_CHECK(std::find(funcs.begin(), funcs.end(), c.func) != funcs.end(), "ComMDM config: multi_func '", c.func,
+  PM_CHECK(std::find(funcs.begin(), funcs.end(), func) != funcs.end(), "ComMDM config: multi_func '", func,
            "' is not one of in_both_out_cur, in_both_out_cond, in_both_out_direct, in_other_out_cur, "
            "in_other_out_cond, in_other_out_direct");
-  PM_CHECK(c.layers > 0 && c.heads > 0 && c.ff_size > 0 && c.prior.latent_dim % c.heads == 0,
+  PM_CHECK(layers > 0 && heads > 0 && ff_size > 0 && prior.latent_dim % heads == 0,
            "ComMDM config: multi_num_layers, multi_heads and multi_ff_size must be positive, and latent_dim ",
-           c.prior.latent_dim, " a multiple of multi_heads ", c.heads);
-  PM_CHECK(c.dropout >= 0.0f && c.dropout < 1.0f, "ComMDM config: multi_dropout must be in [0, 1), got ", c.dropout);
-  PM_CHECK(c.prior.input_feats() > ComMdm::kCanon, "ComMDM config: the motion needs more than ", ComMdm::kCanon,
+           prior.latent_dim, " a multiple of multi_heads ", heads);
+  PM_CHECK(dropout >= 0.0f && dropout < 1.0f, "ComMDM config: multi_dropout must be in [0, 1), got ", dropout);
+  PM_CHECK(prior.input_feats() > ComMdm::kCanon, "ComMDM config: the motion needs more than ", ComMdm::kCanon,
            " features for the canon frame");
-  return c;
+  PM_CHECK(!prior.mask_frames, "ComMDM: the prior was trained with mask_frames (a key-padding mask over padded frames); "
+           "ComMDM attends over every frame as the original does, so it needs a prior trained without it");
 }
 
 MultiPersonBlock::MultiPersonBlock(const ComMdmConfig& c, Generator& init) {
@@ -84,7 +90,7 @@ MultiPersonBlock::MultiPersonBlock(const ComMdmConfig& c, Generator& init) {
   model = &register_module("model", std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers), init));
 }
 
-ComMdm::ComMdm(const ComMdmConfig& c, Generator& init) : Mdm(c.prior, init, c.split), com_config(c) {
+ComMdm::ComMdm(const ComMdmConfig& c, Generator& init) : Mdm((c.validate(), c.prior), init, c.split), com_config(c) {
   multi_person = &register_module("multi_person", std::make_unique<MultiPersonBlock>(c, init));
   freeze_prior();
 }
@@ -186,6 +192,7 @@ std::unique_ptr<ComMdm> commdm_from_prior(const std::string& prior_path, ComMdmC
   NamedTensors state = split_prior_state(ck.state_dict, c.split);
   for (const auto& [key, t] : m->multi_person->state_dict()) state.emplace_back("multi_person." + key, t);
   m->load_state_dict(state, Mdm::regenerable_keys(), prior_path);
+  check_pe_tables(ck.state_dict, prior_path);
   m->freeze_prior();
   return m;
 }
@@ -203,6 +210,7 @@ std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck, const std::
   Generator init(0);  // every parameter is overwritten by the load
   auto m = std::make_unique<ComMdm>(c, init);
   m->load_state_dict(ck.state_dict, Mdm::regenerable_keys(), path);
+  check_pe_tables(ck.state_dict, path);
   m->freeze_prior();
   return m;
 }

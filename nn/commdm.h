@@ -46,6 +46,9 @@ struct ComMdmConfig {
   bool in_both() const { return func.rfind("in_both", 0) == 0; }
   std::string out() const { return func.substr(func.find("_out_") + 5); }  // cur, cond or direct
 
+  // Throws naming the first problem: split outside [1, layers], an unknown func, a width that
+  // does not divide into the heads, a mask_frames prior. The constructor of ComMdm calls it.
+  void validate() const;
   nlohmann::json to_json() const;
   static bool is_commdm(const nlohmann::json& j) { return j.is_object() && j.contains("multi_backbone_split"); }
   static ComMdmConfig from_json(const nlohmann::json& j);

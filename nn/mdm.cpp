@@ -174,6 +174,16 @@ Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text,
 }
 
 namespace {
+void check_pe_table(const Tensor& stored, const std::string& key, const std::string& path);
+}  // namespace
+
+void check_pe_tables(const NamedTensors& state, const std::string& path) {
+  for (const auto& [key, t] : state)
+    for (const auto& pe_key : Mdm::regenerable_keys())
+      if (key == pe_key) check_pe_table(t, key, path);
+}
+
+namespace {
 void check_pe_table(const Tensor& stored, const std::string& key, const std::string& path) {
   const Tensor want = PositionalEncoding::make_table(stored.size(0), stored.size(2));
   double worst = 0.0;
@@ -188,6 +198,9 @@ void check_pe_table(const Tensor& stored, const std::string& key, const std::str
 }  // namespace
 
 std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string& path) {
+  PM_CHECK(!(ck.config.is_object() && ck.config.contains("multi_backbone_split")), path,
+           ": is a ComMDM (two-person) checkpoint; this command needs a single-person prior (`priormdm two-person` "
+           "samples ComMDM checkpoints)");
   MdmConfig cfg;
   try {
     cfg = MdmConfig::from_json(ck.config);
@@ -197,9 +210,7 @@ std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string
   Generator init(0);  // every parameter is overwritten by the load
   auto m = std::make_unique<Mdm>(cfg, init);
   m->load_state_dict(ck.state_dict, Mdm::regenerable_keys(), path);
-  for (const auto& [key, t] : ck.state_dict)
-    for (const auto& pe_key : Mdm::regenerable_keys())
-      if (key == pe_key) check_pe_table(t, key, path);
+  check_pe_tables(ck.state_dict, path);
   // Both names refer to one table; a file holding both keeps the last one read.
   return m;
 }

@@ -94,6 +94,8 @@ class Mdm : public Module {
 std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out = nullptr);
 // The same from a checkpoint already read from `path` (named in errors).
 std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string& path);
+// Throws unless every positional-encoding table in `state` is MDM's sinusoidal table (within 1e-3).
+void check_pe_tables(const NamedTensors& state, const std::string& path);
 // Writes the model's state dict and config (plus any extra config keys, optimizer state, step).
 void save_mdm(const std::string& path, const Mdm& m, const NamedTensors& optimizer = {}, int64_t step = -1);
 

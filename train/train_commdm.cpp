@@ -5,6 +5,7 @@
 #include <cmath>
 #include <future>
 #include <sstream>
+#include <tuple>
 
 #include "data/humanml_dataset.h"
 #include "data/two_person_dataset.h"
@@ -49,6 +50,14 @@ std::vector<std::string> split_list(const std::string& s) {
 
 }  // namespace
 
+Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix) {
+  PM_CHECK(T1 >= 1 && F >= 1 && prefix >= 0, "prefix_noise_filter: expected T1, F >= 1 and prefix >= 0, got ", T1, ", ",
+           F, ", ", prefix);
+  Tensor keep = Tensor::zeros(Shape{1, T1, F});
+  std::fill_n(keep.data(), std::min(prefix + 1, T1) * F, 1.0f);
+  return keep;
+}
+
 TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, "train commdm: batch, steps and save_every must be positive");
   PM_CHECK(!opt.out.empty(), "train commdm: an output checkpoint path is required");
@@ -60,24 +69,45 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   PM_CHECK(opt.mode == "text" || (opt.prefix >= 0 && opt.prefix < dopt.prefix_frames), "train commdm: the prefix must be in [0, ",
            dopt.prefix_frames, "), got ", opt.prefix);
   data::TwoPersonDataset ds(opt.data, split_list(opt.splits), dopt);
+  if (opt.mode == "text")
+    for (int64_t q = 0; q < ds.num_sequences(); ++q)
+      PM_CHECK(!ds.captions(q).empty(), "train commdm: text mode needs a caption for every sequence; ",
+               ds.sequence_name(q), " in ", opt.data, " (splits ", opt.splits,
+               ") has none (train on captioned splits, or use --mode prefix)");
 
   std::unique_ptr<nn::ComMdm> model;
   nn::Checkpoint resumed;
   int64_t step = 0;
   std::vector<std::pair<int64_t, double>> log_rows;
+  nlohmann::json settings = {{"mode", opt.mode},   {"prefix", opt.prefix}, {"max_train", opt.max_train},
+                             {"splits", opt.splits}, {"batch", opt.batch},   {"lr", opt.lr},
+                             {"seed", opt.seed}};
   if (opt.resume) {
     model = nn::load_commdm(opt.out, &resumed);
-    PM_CHECK(resumed.step >= 0, "train commdm: ", opt.out, " has no training step to resume from");
-    step = resumed.step;
-    log_rows = read_log(opt.out + ".loss.csv", step);
+    ResumePoint at = resume_point("train commdm", opt.out, resumed);
+    step = at.step;
+    log_rows = std::move(at.log_rows);
+    // The block's shape comes from the file; options asking for another one are refused too.
+    const nn::ComMdmConfig& have = model->com_config;
+    nlohmann::json now = settings, stored = model->config.extra.value("train_commdm", nlohmann::json::object());
+    const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
+        {"func", opt.block.func, have.func},
+        {"com_layers", opt.block.layers, have.layers},
+        {"com_heads", opt.block.heads, have.heads},
+        {"com_ff_size", opt.block.ff_size, have.ff_size},
+        {"prior_dropout", opt.block.prior_dropout, have.prior_dropout}};
+    for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
+    if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;
+    check_resume_settings("train commdm", opt.out, stored, now);
   } else {
     PM_CHECK(!opt.prior.empty(), "train commdm: a fresh run needs --prior (a single-person checkpoint)");
     Generator init(opt.seed ^ 0xC0FFEE1234567ull);
     model = nn::commdm_from_prior(opt.prior, opt.block, init);
     if (opt.mode == "prefix") model->config.cond_mask_prob = 1.0f;  // fully unconditional (§5.5)
     model->com_config.prior = model->config;
-    model->config.extra["train_commdm"] = {{"mode", opt.mode}, {"prefix", opt.prefix}, {"prior", opt.prior},
-                                           {"max_train", opt.max_train}, {"sequences", ds.num_sequences()}};
+    settings["prior"] = opt.prior;
+    settings["sequences"] = ds.num_sequences();
+    model->config.extra["train_commdm"] = settings;
   }
   const nn::MdmConfig& mc = model->config;
   infer::DiffusionConfig dc;
@@ -133,12 +163,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     flat.zero_grad();
     const data::TwoPersonDataset::Batch& d = b.batch;
     const int64_t B = d.motion.size(0), T1 = d.motion.size(1);
-    Tensor keep;  // prefix mode: canon + prefix frames are noise-filtered (§5.5), (1, 1+T, F)
-    if (opt.mode == "prefix") {
-      const int64_t F = d.motion.size(2);
-      keep = Tensor::zeros(Shape{1, T1, F});
-      std::fill_n(keep.data(), std::min(opt.prefix + 1, T1) * F, 1.0f);
-    }
+    // Prefix mode: canon + prefix frames are noise-filtered (§5.5).
+    const Tensor keep = opt.mode == "prefix" ? prefix_noise_filter(T1, d.motion.size(2), opt.prefix) : Tensor();
     const Tensor x_t = diffusion.q_sample(d.motion, b.t, b.noise, keep);
     const Tensor other_t = diffusion.q_sample(d.other_motion, b.t, b.other_noise, keep);
     Tensor text;

@@ -40,4 +40,8 @@ struct ComMdmTrainOptions {
 
 TrainResult train_commdm(const ComMdmTrainOptions& opt);
 
+// Prefix mode's noise filter for q_sample: (1, T1, F), ones on the canon frame and the `prefix`
+// frames after it (those entries of x_t are √ᾱ_t·x0, no noise), zeros elsewhere.
+Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix);
+
 }  // namespace pm::train

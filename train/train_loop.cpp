@@ -32,6 +32,28 @@ std::vector<std::pair<int64_t, double>> read_log(const std::string& path, int64_
   return rows;
 }
 
+ResumePoint resume_point(const char* what, const std::string& path, const nn::Checkpoint& ck) {
+  PM_CHECK(ck.step >= 0, what, ": ", path, " has no training step to resume from");
+  return {ck.step, read_log(path + ".loss.csv", ck.step)};
+}
+
+void check_resume_settings(const char* what, const std::string& path, const nlohmann::json& stored,
+                           const nlohmann::json& now) {
+  if (!stored.is_object()) return;
+  std::string diffs;
+  for (const auto& [key, value] : stored.items()) {
+    if (!now.contains(key) || now[key] == value) continue;
+    // JSON keeps 1e-4 as a double either way; compare numbers as numbers (64 == 64.0).
+    if (value.is_number() && now[key].is_number() && value.get<double>() == now[key].get<double>()) continue;
+    std::string flag = key;
+    for (char& c : flag)
+      if (c == '_') c = '-';
+    diffs += "\n  --" + flag + ": the run used " + value.dump() + ", this run asks for " + now[key].dump();
+  }
+  PM_CHECK(diffs.empty(), what, ": cannot resume ", path, " with other settings than it was started with (the run "
+           "would not continue exactly):", diffs, "\nPass the run's settings, or start a fresh run without --resume.");
+}
+
 void finish_step(const char* what, int64_t step, double loss, int64_t steps, int64_t save_every,
                  std::vector<std::pair<int64_t, double>>& pending, const ProgressFn& progress,
                  const std::function<void(int64_t)>& save) {

@@ -67,11 +67,15 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   nn::Checkpoint resumed;
   int64_t step = 0;
   std::vector<std::pair<int64_t, double>> log_rows;
+  const nlohmann::json settings = {{"batch", opt.batch},           {"lr", opt.lr},
+                                   {"seed", opt.seed},             {"weight_decay", opt.weight_decay},
+                                   {"grad_clip", opt.grad_clip}, {"split", opt.split}};
   if (opt.resume) {
     model = nn::load_mdm(opt.out, &resumed);
-    PM_CHECK(resumed.step >= 0, "train prior: ", opt.out, " has no training step to resume from");
-    step = resumed.step;
-    log_rows = read_log(opt.out + ".loss.csv", step);
+    ResumePoint at = resume_point("train prior", opt.out, resumed);
+    step = at.step;
+    log_rows = std::move(at.log_rows);
+    check_resume_settings("train prior", opt.out, model->config.extra.value("train", nlohmann::json()), settings);
   } else {
     nn::MdmConfig c = opt.model;
     if (c.text_encoder.is_null()) {
@@ -92,7 +96,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     Generator init(opt.seed ^ 0x9E3779B97F4A7C15ull);
     model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
   }
-  model->config.extra["train"] = {{"batch", opt.batch}, {"lr", opt.lr}, {"seed", opt.seed}, {"data", opt.data}};
+  model->config.extra["train"] = settings;
+  model->config.extra["train"]["data"] = opt.data;
   nn::FlatParameters flat = nn::flatten_parameters(*model);
   nn::AdamWOptions ao;
   ao.lr = opt.lr;

@@ -158,8 +158,13 @@ TEST(ComMdm, FrozenPriorRunsWithoutDropoutUnlessAsked) {
   c.prior_dropout = true;
   nn::ComMdm orig(c, init);
   orig.set_generator(&gen);
+  orig.eval();
+  const Tensor orig_ref = orig.forward_persons({in.a, in.b}, in.t, in.text)[0];
   orig.train();
   EXPECT_TRUE(orig.sequence_pos_encoder->training());
+  // With the prior's dropout on, the prior's own frames change too.
+  const Tensor b = orig.forward_persons({in.a, in.b}, in.t, in.text)[0];
+  EXPECT_NE(narrow(b, 1, 1, 5).to_vector(), narrow(orig_ref, 1, 1, 5).to_vector());
 }
 
 TEST(ComMdm, ThreePersonsReadTheMeanOfTheOthers) {
@@ -200,6 +205,15 @@ TEST(ComMdm, BadConfigsAndInputsFailClearly) {
   EXPECT_EQ(from(tiny().to_json()).to_json(), tiny().to_json());  // round trip
 
   Generator init(1);
+  // The constructor validates too: a config built in code gets the same checks as one from a file.
+  testing::expect_error([&] { nn::ComMdm bad(tiny(2, "in_both_out_curr"), init); }, {"multi_func 'in_both_out_curr'"});
+  nn::ComMdmConfig masked = tiny();
+  masked.prior.mask_frames = true;
+  testing::expect_error([&] { nn::ComMdm bad(masked, init); }, {"mask_frames"});
+  // A ComMDM checkpoint given where a single-person prior is expected says so.
+  nn::Checkpoint ck;
+  ck.config = tiny().to_json();
+  testing::expect_error([&] { nn::mdm_from_checkpoint(ck, "pair.h5"); }, {"pair.h5", "ComMDM", "single-person"});
   nn::ComMdm m(tiny(), init);
   m.eval();
   Pair in = pair(2, 5, 50);

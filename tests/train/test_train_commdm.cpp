@@ -96,6 +96,47 @@ TEST_F(TrainComMdm, PrefixModeAndMaxTrain) {
   EXPECT_EQ(data::TwoPersonDataset(path("pairs"), {"train"}, d).num_sequences(), 2);
 }
 
+TEST_F(TrainComMdm, PrefixModeResumesExactlyAndRefusesOtherSettings) {
+  train::ComMdmTrainOptions straight = options("p_straight.h5", 8);
+  straight.mode = "prefix";
+  train::train_commdm(straight);
+  train::ComMdmTrainOptions half = straight;
+  half.out = path("p_resumed.h5"), half.steps = 4;
+  train::train_commdm(half);
+  // Resuming with other settings would not continue exactly: refused, each difference named.
+  train::ComMdmTrainOptions other = half;
+  other.steps = 8, other.resume = true, other.batch = 4, other.block.func = "in_other_out_cur";
+  testing::expect_error([&] { train::train_commdm(other); },
+                        {"cannot resume", "--batch: the run used 3, this run asks for 4", "--func", "in_other_out_cur"});
+  other = half;
+  other.steps = 8, other.resume = true, other.mode = "text";
+  testing::expect_error([&] { train::train_commdm(other); }, {"--mode: the run used \"prefix\""});
+  half.steps = 8, half.resume = true;
+  train::train_commdm(half);
+  EXPECT_EQ(tensors(nn::load_checkpoint(half.out).state_dict), tensors(nn::load_checkpoint(straight.out).state_dict));
+}
+
+TEST_F(TrainComMdm, PrefixFramesAreOnlyScaledInTheForwardProcess) {
+  // The keep mask covers the canon frame and the prefix: x_t there is √ᾱ_t·x0 exactly (§5.5).
+  const int64_t T1 = 9, F = 4, prefix = 3;
+  const Tensor keep = train::prefix_noise_filter(T1, F, prefix);
+  ASSERT_EQ(keep.shape(), (Shape{1, T1, F}));
+  infer::GaussianDiffusion diffusion(infer::DiffusionConfig{});
+  Generator g(5);
+  const Tensor x0 = Tensor::randn(Shape{2, T1, F}, g), noise = Tensor::randn(Shape{2, T1, F}, g);
+  const std::vector<int64_t> t = {10, 700};
+  const Tensor x_t = diffusion.q_sample(x0, t, noise, keep);
+  for (int64_t b = 0; b < 2; ++b) {
+    const float s = static_cast<float>(std::sqrt(diffusion.alpha_bar(t[b])));
+    for (int64_t f = 0; f < T1; ++f)
+      for (int64_t k = 0; k < F; ++k) {
+        const int64_t i = (b * T1 + f) * F + k;
+        if (f <= prefix) EXPECT_EQ(x_t.data()[i], s * x0.data()[i]) << b << " " << f;
+        else EXPECT_NE(x_t.data()[i], s * x0.data()[i]) << b << " " << f;
+      }
+  }
+}
+
 TEST_F(TrainComMdm, BadInputFailsClearly) {
   train::ComMdmTrainOptions o = options("bad.h5", 2);
   o.mode = "dance";
@@ -105,7 +146,7 @@ TEST_F(TrainComMdm, BadInputFailsClearly) {
   testing::expect_error([&] { train::train_commdm(o); }, {"has 2 layers", "after layer 5"});
   o = options("bad.h5", 2);
   o.resume = true;
-  testing::expect_error([&] { train::train_commdm(o); }, {"bad.h5"});
+  testing::expect_error([&] { train::train_commdm(o); }, {"bad.h5", "no such file"});
   o = options("bad.h5", 2);
   o.prior = path("pairs/Mean.npy");
   testing::expect_error([&] { train::train_commdm(o); }, {"Mean.npy"});

@@ -54,6 +54,9 @@ TEST_F(TrainPrior, ResumeIsExact) {
   train::train_prior(half);
   half.steps = 20;
   half.resume = true;
+  train::PriorTrainOptions other = half;
+  other.lr *= 2;
+  testing::expect_error([&] { train::train_prior(other); }, {"cannot resume", "--lr: the run used"});
   train::train_prior(half);
   nn::Checkpoint a = nn::load_checkpoint(straight.out), b = nn::load_checkpoint(half.out);
   EXPECT_EQ(a.step, 20);
