@@ -1,4 +1,5 @@
-// `priormdm dataset synth`: the procedural corpus in the HumanML3D (or 3DPW two-person) layout.
+// `priormdm dataset synth`: the procedural corpus in the HumanML3D (or 3DPW two-person) layout;
+// `priormdm dataset pairs`: a two-person split as a motion file.
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -6,6 +7,7 @@
 #include "cli/commands.h"
 #include "cli/progress.h"
 #include "data/synth/corpus.h"
+#include "data/two_person_dataset.h"
 
 namespace pm::cli {
 
@@ -27,6 +29,33 @@ void add_dataset(CLI::App& app) {
     data::synth::synthesize_corpus(*o, [&](int64_t done, int64_t total) { bar.update(done, total); });
     bar.finish();
     std::printf("wrote %s\n", o->out.c_str());
+  });
+
+  struct PairOpts {
+    std::string data, split = "validation";
+    int64_t frames = 80;
+    bool mirrors = false;
+    MotionOutputs out;
+  };
+  auto q = std::make_shared<PairOpts>();
+  auto* pairs = dataset->add_subcommand("pairs", "Write a two-person corpus split as a motion file (persons placed by "
+                                                 "their canon frames), e.g. as input for `two-person --prefix`");
+  pairs->add_option("--data", q->data, "Two-person corpus folder (3DPW layout)")->required()->check(CLI::ExistingDirectory);
+  pairs->add_option("--split", q->split, "train, validation or test")->capture_default_str();
+  pairs->add_option("--frames", q->frames, "Frames per sequence (the first ones; shorter sequences are left out)")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  pairs->add_flag("--mirrors", q->mirrors, "Include the mirrored sequences");
+  add_output_options(pairs, q->out);
+  pairs->callback([q] {
+    data::TwoPersonOptions opt;
+    opt.mode = data::TwoPersonMode::prefix;
+    opt.prefix_frames = q->frames;
+    const data::TwoPersonDataset ds(q->data, {q->split}, opt);
+    const data::MotionFile mf = data::pairs_motion_file(ds, q->frames, q->mirrors);
+    std::printf("%lld sequences of %lld frames\n", static_cast<long long>(mf.num_samples()),
+                static_cast<long long>(mf.num_frames()));
+    write_outputs(mf, q->out);
   });
 }
 

@@ -1,7 +1,8 @@
 // `priormdm eval prior`: the evaluator's scores of a prior on a corpus's test split (accuracy, FID,
 // diversity, multimodality, foot skating; real motions as the ceiling); `priormdm eval doubletake`:
-// naive concatenation, the first take and DoubleTake on the same packed test prompts. Both print a
-// table and can write JSON.
+// naive concatenation, the first take and DoubleTake on the same packed test prompts; `priormdm
+// eval commdm`: ComMDM's prefix completion and text-to-two-person evidence. Each prints a table
+// and can write JSON.
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +11,7 @@
 
 #include "cli/commands.h"
 #include "cli/progress.h"
+#include "train/eval_commdm.h"
 #include "train/eval_double_take.h"
 #include "train/eval_prior.h"
 
@@ -118,6 +120,48 @@ void add_eval(CLI::App& app) {
       d->e.progress = std::move(progress);
       return train::evaluate_double_take(model, ev, d->e);
     });
+  });
+
+  struct ComOpts {
+    train::ComMdmEvalOptions e;
+    std::string json;
+    bool no_text = false, no_prefix = false;
+  };
+  auto c = std::make_shared<ComOpts>();
+  auto* com = eval->add_subcommand("commdm", "ComMDM: prefix completion MPJPE on the validation split against the "
+                                             "zero-velocity and no-block baselines; text-to-two-person interaction "
+                                             "statistics against the corpus, with and without the block");
+  com->add_option("--data", c->e.data, "Two-person corpus folder (validation split; labels.json for text)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  com->add_option("--prefix-model", c->e.prefix_models, "Prefix-mode ComMDM (repeat to compare several, e.g. "
+                                                        "--max-train runs; default: the built-in one)");
+  com->add_option("--text-model", c->e.text_model, "Text-mode ComMDM (default: the built-in one)");
+  com->add_flag("--no-text", c->no_text, "Skip the text evaluation");
+  com->add_flag("--no-prefix", c->no_prefix, "Skip the prefix evaluation");
+  com->add_option("--crops", c->e.crops, "Windows per validation sequence")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_option("--samples", c->e.samples, "Text scenes per interaction family")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_option("--steps", c->e.steps, "Sampling steps (0: the model's default)")->capture_default_str();
+  com->add_option("--seed", c->e.seed, "Seed of the sampling")->capture_default_str();
+  com->add_option("--json", c->json, "Also write the scores as JSON here");
+  com->callback([c] {
+    if (c->no_text && c->no_prefix) throw Error("eval commdm: --no-text and --no-prefix leave nothing to evaluate");
+    if (c->no_prefix) c->e.prefix_models.clear();
+    else if (c->e.prefix_models.empty()) c->e.prefix_models = {default_commdm_path("prefix")};
+    if (c->no_text) c->e.text_model.clear();
+    else if (c->e.text_model.empty()) c->e.text_model = default_commdm_path("text");
+    for (const auto& p : c->e.prefix_models)
+      if (!std::filesystem::exists(p)) throw Error("eval commdm: no model at " + p);
+    if (!c->e.text_model.empty() && !std::filesystem::exists(c->e.text_model))
+      throw Error("eval commdm: no model at " + c->e.text_model);
+    Progress bar("eval");
+    c->e.progress = bar.callback();
+    const train::ComMdmEvalResult r = train::evaluate_commdm(c->e);
+    bar.finish();
+    std::printf("%s", r.table().c_str());
+    nlohmann::json j = r.to_json();
+    j["prefix_models"] = c->e.prefix_models, j["text_model"] = c->e.text_model, j["data"] = c->e.data;
+    write_json(c->json, j);
   });
 }
 

@@ -24,10 +24,13 @@ void add_edit(CLI::App& app);
 void add_eval(CLI::App& app);
 
 void add_double_take(CLI::App& app);
+void add_two_person(CLI::App& app);
 
 // Where the built-in prior and the evaluator's classifier are shipped, in the source tree.
 std::string default_model_path();
 std::string default_evaluator_path();
+// The built-in ComMDM blocks: data/models/commdm_<mode>.h5, mode text or prefix.
+std::string default_commdm_path(const std::string& mode);
 
 // Loads a prior in eval mode; a missing file gets an error that says so (and, for the default path,
 // that the checkout lacks the built-in prior).

@@ -240,4 +240,38 @@ PersonDistance min_person_distance(const Tensor& a, const Tensor& b) {
   return d;
 }
 
+InteractionStats interaction_stats(const Tensor& a, const Tensor& b, double overlap_radius) {
+  check_joints(a, "interaction_stats", "person a");
+  check_joints(b, "interaction_stats", "person b");
+  PM_CHECK(a.size(0) == b.size(0) && a.size(0) >= 1, "interaction_stats: expected both persons to have the same "
+           "frames (at least one), got ", a.size(0), " and ", b.size(0));
+  const int64_t T = a.size(0);
+  constexpr int kLHip = 1, kRHip = 2, kLShoulder = 16, kRShoulder = 17, kLWrist = 20, kRWrist = 21;
+  auto at = [](const Tensor& x, int64_t t, int j) { return x.data() + (t * kJoints + j) * 3; };
+  // The ground-plane cosine between p's forward direction and the direction from p to q.
+  auto facing = [&](const Tensor& p, const Tensor& q, int64_t t) {
+    const float *lh = at(p, t, kLHip), *rh = at(p, t, kRHip), *ls = at(p, t, kLShoulder), *rs = at(p, t, kRShoulder);
+    const double ax = (rh[0] - lh[0]) + (rs[0] - ls[0]), az = (rh[2] - lh[2]) + (rs[2] - ls[2]);
+    const double fx = az, fz = -ax;  // (0, 1, 0) × (ax, ay, az)
+    const double dx = at(q, t, 0)[0] - at(p, t, 0)[0], dz = at(q, t, 0)[2] - at(p, t, 0)[2];
+    const double n = std::hypot(fx, fz) * std::hypot(dx, dz);
+    return n > 1e-12 ? (fx * dx + fz * dz) / n : 0.0;
+  };
+  InteractionStats s;
+  s.wrist_min = std::numeric_limits<double>::infinity();
+  int64_t overlapping = 0;
+  double face = 0;
+  for (int64_t t = 0; t < T; ++t) {
+    const double d = std::hypot(at(b, t, 0)[0] - at(a, t, 0)[0], at(b, t, 0)[2] - at(a, t, 0)[2]);
+    s.distance.push_back(d);
+    overlapping += d < overlap_radius;
+    face += facing(a, b, t) + facing(b, a, t);
+    for (int i : {kLWrist, kRWrist})
+      for (int j : {kLWrist, kRWrist}) s.wrist_min = std::min(s.wrist_min, dist(at(a, t, i), at(b, t, j)));
+  }
+  s.facing = face / static_cast<double>(2 * T);
+  s.overlap = static_cast<double>(overlapping) / static_cast<double>(T);
+  return s;
+}
+
 }  // namespace pm::data

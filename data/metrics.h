@@ -92,4 +92,16 @@ struct PersonDistance {
 };
 PersonDistance min_person_distance(const Tensor& a, const Tensor& b);  // (T, 22, 3) each
 
+// How two persons interact (ComMDM's text evaluation), from joints (T, 22, 3) in one scene.
+struct InteractionStats {
+  std::vector<double> distance;  // (T) pelvis-to-pelvis distance in the ground plane, m
+  // Mean over frames and both persons of cos(angle between the body's forward direction and the
+  // ground direction to the other's pelvis): 1 face to face, 0 side by side, -1 back to back.
+  // Forward is HumanML3D's: up × ((r_hip − l_hip) + (r_shoulder − l_shoulder)).
+  double facing = 0;
+  double wrist_min = 0;  // min over frames and the four wrist pairs of the wrist-to-wrist distance, m
+  double overlap = 0;    // fraction of frames with the pelvis ground distance below overlap_radius
+};
+InteractionStats interaction_stats(const Tensor& a, const Tensor& b, double overlap_radius = 0.3);
+
 }  // namespace pm::data

@@ -87,6 +87,15 @@ void validate_motion_file(const MotionFile& mf, const std::string& what) {
              " texts (one caption per sample), got ", n, "; per-segment prompts need /segment");
   }
 
+  if (mf.canon.defined()) {
+    PM_CHECK(mf.multi_person(), what, ": /canon (each person's initial pose) needs a multi-person file, but joints are ",
+             mf.joints.shape());
+    PM_CHECK(mf.canon.shape() == (Shape{S, mf.num_persons(), 4}), what, ": expected canon of shape (S, P, 4) = (", S,
+             ", ", mf.num_persons(), ", 4), got ", mf.canon.shape());
+    const float* p = mf.canon.data();
+    for (int64_t i = 0; i < mf.canon.numel(); ++i) PM_CHECK(std::isfinite(p[i]), what, ": canon contains non-finite values");
+  }
+
   if (mf.targets.defined()) {
     const Shape& ts = mf.targets.shape();
     PM_CHECK(ts.ndim() == 4 && ts[0] == S && ts[1] == T && ts[3] == 3, what,
@@ -127,6 +136,7 @@ void write_motion_file(const std::string& path, const MotionFile& mf) {
       f.write_int64("/frame_kind", mf.frame_kind, Shape{static_cast<int64_t>(mf.frame_kind.size())});
     if (!mf.segment.empty())
       f.write_int64("/segment", mf.segment, Shape{static_cast<int64_t>(mf.segment.size())});
+    if (mf.canon.defined()) f.write("/canon", mf.canon);
     if (mf.targets.defined()) {
       f.write("/targets", mf.targets);
       f.set_attr("/targets", "joints", mf.target_joints);
@@ -175,6 +185,7 @@ MotionFile read_motion_file(const std::string& path) {
   if (f.has_attr("/", "fps")) mf.fps = f.get_attr<double>("/", "fps");
   if (f.is_dataset("/frame_kind")) mf.frame_kind = read_int_vector(f, "/frame_kind");
   if (f.is_dataset("/segment")) mf.segment = read_int_vector(f, "/segment");
+  if (f.is_dataset("/canon")) mf.canon = f.read_tensor("/canon");
   if (f.is_dataset("/targets")) {
     mf.targets = f.read_tensor("/targets");
     PM_CHECK(f.has_attr("/targets", "joints"), path, ": /targets has no `joints` attribute naming its K joints");

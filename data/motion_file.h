@@ -16,6 +16,9 @@
 //   /targets     float32 (S, T, K, 3): control targets in world metres, NaN where a joint has no
 //                target in that frame. Optional; its attribute `joints` names the K joints
 //                (skeleton names, e.g. "left_wrist").
+//   /canon       float32 (S, P, 4): each person's canon numbers (spec §5.3: the initial pose
+//                relative to the scene, the model-space values c0..c3 of its frame 0). Optional;
+//                multi-person files only. Two-person samplers write it, prefix completion reads it.
 //   attributes on "/": `format` = "priormdm.motion", `version` = 1, `fps` (double),
 //                `texts` (string list): one caption per sample (S entries), one shared caption
 //                (1), none (0), or, with /segment, one prompt per segment (> max segment).
@@ -49,6 +52,7 @@ struct MotionFile {
   std::vector<int64_t> segment;     // (T) prompt index per frame; optional
   Tensor targets;                   // (S, T, K, 3), NaN = no target; optional
   std::vector<std::string> target_joints;  // (K) skeleton joint names
+  Tensor canon;                     // (S, P, 4) canon numbers; optional, multi-person only
 
   // Shape helpers; valid after validate_motion_file.
   bool multi_person() const { return joints.defined() && joints.ndim() == 5; }

@@ -10,9 +10,11 @@
 #include <string_view>
 
 #include "data/humanml_dataset.h"
+#include "data/motion_repr.h"
 #include "data/npy.h"
 #include "data/skeleton.h"
 #include "tensor/check.h"
+#include "tensor/ops.h"
 
 namespace pm::data {
 
@@ -146,8 +148,16 @@ TwoPersonDataset::TwoPersonDataset(const std::string& root, const std::vector<st
            "TwoPersonDataset: expected unit_length <= min_text_frames <= max_motion_length, got ", opt.unit_length, ", ",
            opt.min_text_frames, ", ", opt.max_motion_length);
   const fs::path base(root);
-  mean_ = read_stat(opt.mean_path.empty() ? (base / "Mean.npy").string() : opt.mean_path, false);
-  std_ = read_stat(opt.std_path.empty() ? (base / "Std.npy").string() : opt.std_path, true);
+  PM_CHECK(opt.mean.defined() == opt.std.defined(), "TwoPersonDataset: give both mean and std, or neither");
+  if (opt.mean.defined()) {
+    PM_CHECK(opt.mean.shape() == (Shape{kFeatures}) && opt.std.shape() == (Shape{kFeatures}),
+             "TwoPersonDataset: expected mean and std of shape [", kFeatures, "], got ", opt.mean.shape(), " and ",
+             opt.std.shape());
+    mean_ = opt.mean.clone(), std_ = opt.std.clone();
+  } else {
+    mean_ = read_stat(opt.mean_path.empty() ? (base / "Mean.npy").string() : opt.mean_path, false);
+    std_ = read_stat(opt.std_path.empty() ? (base / "Std.npy").string() : opt.std_path, true);
+  }
   const int64_t min_frames = opt.mode == TwoPersonMode::prefix ? opt.prefix_frames : opt.min_text_frames;
 
   for (const std::string& split : splits) {
@@ -223,6 +233,16 @@ const TwoPersonDataset::Sequence& TwoPersonDataset::sequence(int64_t seq) const 
 
 const std::string& TwoPersonDataset::sequence_name(int64_t seq) const { return sequence(seq).name; }
 int64_t TwoPersonDataset::sequence_length(int64_t seq) const { return sequence(seq).motion[0].size(0); }
+const Tensor& TwoPersonDataset::motion(int64_t seq, int person) const {
+  PM_CHECK(person == 0 || person == 1, "TwoPersonDataset: expected person 0 or 1, got ", person);
+  return sequence(seq).motion[person];
+}
+
+const Tensor& TwoPersonDataset::canon_frame(int64_t seq, int person) const {
+  PM_CHECK(person == 0 || person == 1, "TwoPersonDataset: expected person 0 or 1, got ", person);
+  return sequence(seq).canon[person];
+}
+
 const std::vector<std::string>& TwoPersonDataset::captions(int64_t seq) const { return sequence(seq).captions; }
 
 std::vector<int64_t> TwoPersonDataset::epoch_order(uint64_t seed, int64_t epoch) const {
@@ -292,6 +312,70 @@ TwoPersonDataset::Batch collate(const std::vector<TwoPersonDataset::Item>& items
     batch.names.push_back(it.name);
   }
   return batch;
+}
+
+
+// ---------------------------------------------------------------------------------------------
+// Persons to a motion file.
+
+MotionFile persons_to_motion_file(const Tensor& z, int64_t persons, const Tensor& mean, const Tensor& std,
+                                  std::vector<std::string> texts) {
+  const int64_t F = kFeatures, P = persons;
+  PM_CHECK(P >= 1 && z.ndim() == 3 && z.size(0) % P == 0 && z.size(1) >= 2 && z.size(2) == F,
+           "two-person: expected persons stacked as (P·S, 1+T, ", F, ") with P = ", P, ", got ", z.shape());
+  const int64_t S = z.size(0) / P, T = z.size(1) - 1, J = kJoints;
+  const Tensor feats = denormalize(narrow(z, 1, 1, T), mean, std);  // (P·S, T, F)
+  const Tensor joints = recover_from_ric(feats);                    // (P·S, T, J, 3)
+  MotionFile mf;
+  mf.features = Tensor::empty(Shape{S, P, T, F});
+  mf.joints = Tensor::empty(Shape{S, P, T, J, 3});
+  mf.canon = Tensor::empty(Shape{S, P, kCanonValues});
+  auto canon_frame = [&](int64_t row) {  // frame 0 of a row, (F)
+    const float* c = z.data() + row * (1 + T) * F;
+    return Tensor::from_vector(Shape{F}, std::vector<float>(c, c + F));
+  };
+  for (int64_t s = 0; s < S; ++s) {
+    const Tensor canon0 = canon_frame(s);  // person 0's row is s
+    for (int64_t p = 0; p < P; ++p) {
+      const int64_t r = p * S + s, dst = s * P + p;
+      std::memcpy(mf.features.data() + dst * T * F, feats.data() + r * T * F, sizeof(float) * T * F);
+      Tensor j = Tensor::from_vector(Shape{T, J, 3}, std::vector<float>(joints.data() + r * T * J * 3,
+                                                                         joints.data() + (r + 1) * T * J * 3));
+      const Tensor canon = canon_frame(r);
+      if (p > 0) j = place_person1(j, canon0, canon);
+      std::memcpy(mf.joints.data() + dst * T * J * 3, j.data(), sizeof(float) * T * J * 3);
+      std::memcpy(mf.canon.data() + dst * kCanonValues, canon.data(), sizeof(float) * kCanonValues);
+    }
+  }
+  mf.lengths.assign(static_cast<size_t>(S), T);
+  mf.texts = std::move(texts);
+  mf.fps = kFps;
+  return mf;
+}
+
+MotionFile pairs_motion_file(const TwoPersonDataset& ds, int64_t frames, bool mirrors) {
+  PM_CHECK(frames >= 1, "pairs_motion_file: expected frames >= 1, got ", frames);
+  std::vector<int64_t> seqs;
+  for (int64_t q = 0; q < ds.num_sequences(); ++q) {
+    const std::string& name = ds.sequence_name(q);
+    const bool mirror = name.size() > 2 && name.compare(name.size() - 2, 2, "_M") == 0;
+    if ((mirrors || !mirror) && ds.sequence_length(q) >= frames) seqs.push_back(q);
+  }
+  PM_CHECK(!seqs.empty(), "pairs_motion_file: no sequence has ", frames, " frames");
+  const int64_t S = static_cast<int64_t>(seqs.size()), F = kFeatures;
+  Tensor z = Tensor::empty(Shape{2 * S, 1 + frames, F});
+  std::vector<std::string> texts;
+  for (int64_t s = 0; s < S; ++s) {
+    const int64_t q = seqs[static_cast<size_t>(s)];
+    for (int p = 0; p < 2; ++p) {
+      float* row = z.data() + (p * S + s) * (1 + frames) * F;
+      std::memcpy(row, ds.canon_frame(q, p).data(), sizeof(float) * F);
+      std::memcpy(row + F, ds.motion(q, p).data(), sizeof(float) * frames * F);
+    }
+    const auto& caps = ds.captions(q);
+    texts.push_back(caps.empty() ? ds.sequence_name(q) : caps.front());
+  }
+  return persons_to_motion_file(z, 2, ds.mean(), ds.std_dev(), texts);
 }
 
 }  // namespace pm::data

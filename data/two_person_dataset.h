@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "data/motion_file.h"
 #include "tensor/random.h"
 #include "tensor/tensor.h"
 
@@ -71,6 +72,9 @@ struct TwoPersonOptions {
   int64_t max_sequences = 0;  // keep the first N sequences by name, with their mirrors (0: all)
   std::string mean_path;  // empty: <root>/Mean.npy (the HumanML3D statistics)
   std::string std_path;   // empty: <root>/Std.npy
+  // Given (F each): used instead of any file. A model's own normalisation: the block must see data
+  // normalised as its prior's training data was (the original uses the HumanML3D statistics).
+  Tensor mean, std;
 };
 
 class TwoPersonDataset {
@@ -107,6 +111,9 @@ class TwoPersonDataset {
   const std::string& sequence_name(int64_t seq) const;
   int64_t sequence_length(int64_t seq) const;
   const std::vector<std::string>& captions(int64_t seq) const;
+  // Person p's whole motion (T, F), normalised, and its canon frame (F).
+  const Tensor& motion(int64_t seq, int person) const;
+  const Tensor& canon_frame(int64_t seq, int person) const;
   const Tensor& mean() const { return mean_; }
   const Tensor& std_dev() const { return std_; }
 
@@ -132,5 +139,19 @@ class TwoPersonDataset {
 };
 
 TwoPersonDataset::Batch collate(const std::vector<TwoPersonDataset::Item>& items);
+
+// ---------------------------------------------------------------------------------------------
+// Persons to a motion file.
+
+// Model-space persons stacked as (P·S, 1+T, F), rows [p·S, (p+1)·S) person p's, frame 0 the canon
+// frame, the rest normalised with mean/std -> a motion file with P persons: features denormalised,
+// joints by recover_from_ric, every person p > 0 placed relative to person 0 (place_person1 with
+// the canon frames), /canon the 4 canon numbers of each person.
+MotionFile persons_to_motion_file(const Tensor& z, int64_t persons, const Tensor& mean, const Tensor& std,
+                                  std::vector<std::string> texts);
+
+// The dataset's sequences (with mirrors or not) as a two-person motion file of their first
+// `frames` frames; shorter ones are left out. Texts: the first caption, or the name where none.
+MotionFile pairs_motion_file(const TwoPersonDataset& ds, int64_t frames, bool mirrors = false);
 
 }  // namespace pm::data

@@ -207,7 +207,8 @@ std::string gates_table(const std::vector<Gate>& gates) {
   std::string t;
   for (const auto& g : gates) {
     char b[200];
-    std::snprintf(b, sizeof b, "gate %-20s %10.4f %s %10.4f  %s\n", g.name.c_str(), g.value, g.at_least ? ">=" : "<=",
+    std::snprintf(b, sizeof b, "gate %-20s %10.4f %s %10.4f  %s\n", g.name.c_str(), g.value,
+                  g.at_least ? (g.strict ? "> " : ">=") : (g.strict ? "< " : "<="),
                   g.limit, g.passed() ? "pass" : "FAIL");
     t += b;
   }
@@ -217,7 +218,8 @@ std::string gates_table(const std::vector<Gate>& gates) {
 nlohmann::json gates_json(const std::vector<Gate>& gates) {
   nlohmann::json g = nlohmann::json::array();
   for (const auto& x : gates)
-    g.push_back({{"name", x.name}, {"value", x.value}, {"limit", x.limit}, {"at_least", x.at_least}, {"passed", x.passed()}});
+    g.push_back({{"name", x.name}, {"value", x.value}, {"limit", x.limit}, {"at_least", x.at_least}, {"strict", x.strict},
+                 {"passed", x.passed()}});
   return g;
 }
 

@@ -52,7 +52,10 @@ struct Gate {
   std::string name;
   double value = 0, limit = 0;  // value must be >= limit when `at_least`, else <= limit
   bool at_least = false;
-  bool passed() const { return at_least ? value >= limit : value <= limit; }
+  bool strict = false;  // value must beat the limit (> or <), not only reach it
+  bool passed() const {
+    return at_least ? (strict ? value > limit : value >= limit) : (strict ? value < limit : value <= limit);
+  }
 };
 
 // The gates as printed lines ("gate <name> <value> <= <limit>  pass") and as a JSON array.

@@ -9,6 +9,7 @@
 
 #include "data/humanml_dataset.h"
 #include "data/two_person_dataset.h"
+#include "infer/generate.h"
 #include "nn/optim.h"
 #include "tensor/ops.h"
 #include "train/train_loop.h"
@@ -68,13 +69,6 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   dopt.max_sequences = opt.max_train;
   PM_CHECK(opt.mode == "text" || (opt.prefix >= 0 && opt.prefix < dopt.prefix_frames), "train commdm: the prefix must be in [0, ",
            dopt.prefix_frames, "), got ", opt.prefix);
-  data::TwoPersonDataset ds(opt.data, split_list(opt.splits), dopt);
-  if (opt.mode == "text")
-    for (int64_t q = 0; q < ds.num_sequences(); ++q)
-      PM_CHECK(!ds.captions(q).empty(), "train commdm: text mode needs a caption for every sequence; ",
-               ds.sequence_name(q), " in ", opt.data, " (splits ", opt.splits,
-               ") has none (train on captioned splits, or use --mode prefix)");
-
   std::unique_ptr<nn::ComMdm> model;
   nn::Checkpoint resumed;
   int64_t step = 0;
@@ -106,6 +100,14 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (opt.mode == "prefix") model->config.cond_mask_prob = 1.0f;  // fully unconditional (§5.5)
     model->com_config.prior = model->config;
     settings["prior"] = opt.prior;
+  }
+  // The prior's own normalisation where it carries one (priormdm's priors do), not the folder's:
+  // the block must see data normalised as the prior's training data was. Others (converted
+  // checkpoints) use the folder's Mean/Std, the HumanML3D statistics for 3DPW.
+  if (model->config.extra.contains("normalization")) std::tie(dopt.mean, dopt.std) = infer::model_normalization(*model);
+  data::TwoPersonDataset ds(opt.data, split_list(opt.splits), dopt);
+
+  if (!opt.resume) {
     settings["sequences"] = ds.num_sequences();
     model->config.extra["train_commdm"] = settings;
   }

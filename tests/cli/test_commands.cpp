@@ -11,6 +11,7 @@
 #include "data/motion_file.h"
 #include "data/npy.h"
 #include "support/synthetic_motion.h"
+#include "support/run_cli.h"
 #include "support/temp_dir.h"
 
 namespace pm {
@@ -22,11 +23,7 @@ class Cli : public testing::TempDirTest {
  protected:
   // Runs priormdm with `args`; returns the exit status and fills `out` with stdout and stderr.
   int run(const std::string& args, std::string& out) const {
-    const std::string log = path("log.txt");
-    const int rc = std::system((std::string(PM_BINARY_DIR) + "/priormdm " + args + " > " + log + " 2>&1").c_str());
-    std::ifstream in(log);
-    out.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-    return rc;
+    return testing::run_priormdm(args, path("log.txt"), out);
   }
 };
 

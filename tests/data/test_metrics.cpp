@@ -157,6 +157,49 @@ TEST(Metrics, TwoPersonsAtAKnownDistance) {
   expect_error([&] { min_person_distance(p, q.narrow(0, 0, 1)); }, {"same frames", "2 and 1"});
 }
 
+// Person b: a's pose turned by `turn` (radians about y, around a's pelvis), then moved by (dx, dz).
+Tensor placed(const Tensor& a, double turn, double dx, double dz) {
+  Tensor b = a.clone();
+  const float c = static_cast<float>(std::cos(turn)), s = static_cast<float>(std::sin(turn));
+  for (int64_t t = 0; t < a.size(0); ++t) {
+    const float px = a.data()[t * kJoints * 3], pz = a.data()[t * kJoints * 3 + 2];
+    for (int j = 0; j < kJoints; ++j) {
+      float* q = b.data() + (t * kJoints + j) * 3;
+      const float x = q[0] - px, z = q[2] - pz;
+      q[0] = px + c * x + s * z + static_cast<float>(dx);
+      q[2] = pz - s * x + c * z + static_cast<float>(dz);
+    }
+  }
+  return b;
+}
+
+TEST(Metrics, InteractionStatsOfPlacedBodies) {
+  const Tensor a = pm::testing::synthetic_motion(4, 20, false);
+  // a's forward direction in the ground plane, from the formula's definition: up × across.
+  const float* j = a.data();
+  const double ax = (j[2 * 3] - j[1 * 3]) + (j[17 * 3] - j[16 * 3]), az = (j[2 * 3 + 2] - j[1 * 3 + 2]) + (j[17 * 3 + 2] - j[16 * 3 + 2]);
+  const double n = std::hypot(az, ax), fx = az / n, fz = -ax / n;
+  // Face to face, 2 m apart: b stands 2 m ahead of a, turned around.
+  InteractionStats s = interaction_stats(a, placed(a, M_PI, 2 * fx, 2 * fz));
+  ASSERT_EQ(s.distance.size(), 4u);
+  EXPECT_NEAR(s.distance[0], 2.0, 1e-5);
+  EXPECT_NEAR(s.facing, 1.0, 1e-5);
+  EXPECT_EQ(s.overlap, 0.0);
+  // Back to back: b 2 m behind a, turned around.
+  EXPECT_NEAR(interaction_stats(a, placed(a, M_PI, -2 * fx, -2 * fz)).facing, -1.0, 1e-5);
+  // Side by side, facing the same way: 0.
+  EXPECT_NEAR(interaction_stats(a, placed(a, 0, -fz, fx)).facing, 0.0, 1e-5);
+  // b moved so its right wrist is on a's left wrist: contact at distance 0.
+  const float* lw = a.data() + 20 * 3;
+  const float* rw = a.data() + 21 * 3;
+  s = interaction_stats(a, placed(a, 0, lw[0] - rw[0], lw[2] - rw[2]));
+  EXPECT_NEAR(s.wrist_min, std::abs(lw[1] - rw[1]), 1e-5);  // the wrists' heights may differ
+  // Pelvises 0.2 m apart: overlapping with the default 0.3 m radius, not with 0.1 m.
+  EXPECT_EQ(interaction_stats(a, placed(a, 0, 0.2, 0)).overlap, 1.0);
+  EXPECT_EQ(interaction_stats(a, placed(a, 0, 0.2, 0), 0.1).overlap, 0.0);
+  expect_error([&] { interaction_stats(a, a.narrow(0, 0, 2)); }, {"same frames", "4 and 2"});
+}
+
 TEST(Metrics, GroundPenetrationOfAMotion2cmBelowTheFloor) {
   const Tensor standing = pm::testing::synthetic_motion(10, 20, false);
   float lowest = 1e9f;

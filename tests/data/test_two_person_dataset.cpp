@@ -223,6 +223,25 @@ TEST(TwoPersonDataset, PrefixItemsAre81FramesWithCanon) {
   EXPECT_EQ(*offsets.rbegin(), 20);
 }
 
+TEST(TwoPersonDataset, GivenStatisticsReplaceTheFolders) {
+  // A model's normalisation wins over the folder's Mean/Std (zeros and ones here).
+  TempDir dir;
+  write_dataset(dir.path);
+  TwoPersonOptions opt;
+  opt.replicas = 1;
+  opt.mean = Tensor::full(Shape{F}, 3.0f), opt.std = Tensor::full(Shape{F}, 2.0f);
+  const TwoPersonDataset ds(dir.path.string(), {"train"}, opt);
+  Generator rng(1);
+  const TwoPersonDataset::Item it = ds.get(2, rng);  // street
+  const int64_t t0 = std::lround((it.motion.data()[F] * 2.0f + 3.0f - raw_value(it.person_id, 0, 0)) / 100.0f);
+  EXPECT_FLOAT_EQ(it.motion.data()[F + 7], (raw_value(it.person_id, t0, 7) - 3.0f) / 2.0f);
+  EXPECT_EQ(ds.mean().to_vector(), opt.mean.to_vector());
+  opt.std = Tensor();
+  expect_error([&] { TwoPersonDataset(dir.path.string(), {"train"}, opt); }, {"both mean and std"});
+  opt.std = Tensor::ones(Shape{4});
+  expect_error([&] { TwoPersonDataset(dir.path.string(), {"train"}, opt); }, {"mean and std of shape [263]", "[4]"});
+}
+
 TEST(TwoPersonDataset, TextItemsAre197FramesWithACaption) {
   TempDir dir;
   write_dataset(dir.path);

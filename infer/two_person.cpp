@@ -1,0 +1,198 @@
+// See two_person.h. Letters: P persons, S samples (scenes), T frames, F features.
+#include "infer/two_person.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "data/motion_repr.h"
+#include "data/skeleton.h"
+#include "data/two_person_dataset.h"
+#include "infer/generate.h"
+#include "tensor/autograd.h"
+#include "tensor/ops.h"
+
+namespace pm::infer {
+
+namespace {
+
+constexpr int64_t kCanon = nn::ComMdm::kCanon;
+
+// Rows [p·S, (p+1)·S) of a stacked (P·S, ...) tensor.
+Tensor person_rows(const Tensor& x, int64_t p, int64_t S) { return narrow(x, 0, p * S, S); }
+
+template <class V>
+V repeat_rows(const V& v, int64_t times) {
+  V out;
+  for (int64_t k = 0; k < times; ++k) out.insert(out.end(), v.begin(), v.end());
+  return out;
+}
+
+// A prompt-less model (prefix mode) cannot take text.
+bool trained_unconditionally(const nn::Mdm& model) {
+  const auto& tc = model.config.extra.value("train_commdm", nlohmann::json::object());
+  return tc.is_object() && tc.value("mode", std::string()) == "prefix";
+}
+
+Tensor run(const nn::ComMdm& model, Denoiser& denoiser, const Shape& shape, const MultiPersonOptions& opt,
+           const PrefixKnown* known) {
+  GaussianDiffusion diffusion(model_diffusion(model, opt.steps));
+  Generator gen(opt.seed);
+  SampleOptions so;
+  so.gen = &gen;
+  so.progress = opt.progress;
+  if (!known) return sample(diffusion, denoiser, shape, so);
+  InpaintedDenoiser inpainted(denoiser, known->known, known->mask);
+  so.init = known->known;  // the original's init_image (gt0, gt1)
+  so.noise_keep = known->mask;
+  return sample(diffusion, inpainted, shape, so);
+}
+
+}  // namespace
+
+Tensor identity_canon(int64_t rows) {
+  Tensor c = Tensor::zeros(Shape{rows, kCanon});
+  for (int64_t r = 0; r < rows; ++r) c.data()[r * kCanon] = 1.0f / data::kCanonScale;
+  return c;
+}
+
+CoupledDenoiser::CoupledDenoiser(const nn::ComMdm& model, int64_t persons, Tensor text, std::vector<uint8_t> uncond,
+                                 bool block, Tensor canon)
+    : model_(model), persons_(persons), text_(std::move(text)), uncond_(std::move(uncond)), block_(block),
+      canon_(std::move(canon)) {
+  PM_CHECK(persons_ >= 2, "CoupledDenoiser: expected at least 2 persons, got ", persons_);
+  PM_CHECK(text_.ndim() == 2, "CoupledDenoiser: expected text of shape (S, clip_dim), got ", text_.shape());
+  const int64_t S = text_.size(0);
+  PM_CHECK(uncond_.empty() || static_cast<int64_t>(uncond_.size()) == S, "CoupledDenoiser: expected ", S,
+           " uncond flags, got ", uncond_.size());
+  if (!canon_.defined()) canon_ = identity_canon(persons_ * S);
+  PM_CHECK(canon_.shape() == (Shape{persons_ * S, kCanon}), "CoupledDenoiser: expected canon of shape [",
+           persons_ * S, ", ", kCanon, "], got ", canon_.shape());
+}
+
+Tensor CoupledDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
+  const int64_t S = text_.size(0), P = persons_, F = model_.config.input_feats();
+  PM_CHECK(x_t.ndim() == 3 && x_t.size(0) == P * S && x_t.size(1) >= 2 && x_t.size(2) == F,
+           "CoupledDenoiser: expected x_t of shape (", P * S, ", 1+T, ", F, "), got ", x_t.shape());
+  PM_CHECK(static_cast<int64_t>(t.size()) == P * S, "CoupledDenoiser: expected ", P * S, " timesteps, got ", t.size());
+  for (int64_t p = 1; p < P; ++p)
+    for (int64_t s = 0; s < S; ++s)
+      PM_CHECK(t[p * S + s] == t[s], "CoupledDenoiser: the persons of sample ", s, " are at different steps (", t[s],
+               " and ", t[p * S + s], ")");
+  const int64_t T = x_t.size(1) - 1;
+  if (block_) {
+    std::vector<Tensor> xs;
+    for (int64_t p = 0; p < P; ++p) xs.push_back(person_rows(x_t, p, S));
+    const IndexTensor tt(Shape{S}, std::vector<int64_t>(t.begin(), t.begin() + S));
+    return concat(model_.forward_persons(xs, tt, text_, uncond_), 0);
+  }
+  // The priors alone, one forward over every person's frames; the canon frame is given.
+  const Tensor text = concat(std::vector<Tensor>(static_cast<size_t>(P), text_), 0);
+  const Tensor frames = model_.forward(narrow(x_t, 1, 1, T), IndexTensor(Shape{P * S}, t), text, repeat_rows(uncond_, P));
+  const Tensor canon_frame = reshape(pad(canon_, {0, F - kCanon}), {P * S, 1, F});
+  return concat({canon_frame, frames}, 1);
+}
+
+data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<std::string>& texts,
+                                   const MultiPersonOptions& opt, std::vector<std::string>* unknown) {
+  PM_CHECK(!texts.empty(), "two-person: expected at least one prompt");
+  for (const auto& t : texts)
+    PM_CHECK(t.find_first_not_of(" \t\r\n") != std::string::npos, "two-person: a prompt is empty");
+  PM_CHECK(opt.persons >= 2, "two-person: expected at least 2 persons, got ", opt.persons);
+  PM_CHECK(opt.samples >= 1, "two-person: expected at least one sample per prompt, got ", opt.samples);
+  PM_CHECK(!trained_unconditionally(model), "two-person: this ComMDM was trained in prefix mode (unconditionally), so "
+           "it cannot follow text; use a text-mode block (the built-in data/models/commdm_text.h5) or --prefix");
+  PM_CHECK(model.has_builtin_text_encoder(), "two-person: the model has no built-in text encoder");
+  const int64_t max_frames = model.config.extra.value("max_frames", int64_t{data::kMaxFrames});
+  PM_CHECK(opt.frames >= 1 && opt.frames <= max_frames, "two-person: a length of ", opt.frames,
+           " frames is outside this model's range [1, ", max_frames, "]");
+  std::vector<std::string> rows;
+  for (const auto& t : texts)
+    for (int64_t s = 0; s < opt.samples; ++s) rows.push_back(t);
+  const int64_t S = static_cast<int64_t>(rows.size()), P = opt.persons, F = model.config.input_feats();
+
+  NoGradGuard no_grad;
+  Tensor text = model.encode_text(rows, unknown);
+  CoupledDenoiser denoiser(model, P, text, {}, opt.block, opt.canon);
+  const Tensor z = run(model, denoiser, Shape{P * S, 1 + opt.frames, F}, opt, nullptr);
+  return persons_to_motion_file(model, z, P, rows);
+}
+
+PrefixKnown prefix_known(const nn::Mdm& model, const data::MotionFile& in, int64_t frames, int64_t prefix) {
+  PM_CHECK(in.multi_person() && in.num_persons() >= 2, "prefix completion: expected a motion file with at least 2 "
+           "persons, got joints ", in.joints.shape());
+  PM_CHECK(in.features.defined(), "prefix completion: the motion file has no /features (the persons' HumanML3D "
+           "features); write it with `priormdm two-person` or `priormdm dataset pairs`");
+  PM_CHECK(in.canon.defined(), "prefix completion: the motion file has no /canon (each person's initial pose); write "
+           "it with `priormdm two-person` or `priormdm dataset pairs`");
+  PM_CHECK(prefix >= 0 && prefix < frames, "prefix completion: expected a prefix in [0, ", frames, ") frames, got ",
+           prefix);
+  const int64_t S = in.num_samples(), P = in.num_persons(), Tin = in.num_frames(), F = model.config.input_feats();
+  PM_CHECK(F == data::kFeatures, "prefix completion: the model has ", F, " features, the motion file ", data::kFeatures);
+  for (int64_t s = 0; s < S; ++s)
+    PM_CHECK(in.length(s) >= prefix, "prefix completion: sample ", s, " has ", in.length(s),
+             " frames, fewer than the prefix of ", prefix);
+  const auto [mean, std] = model_normalization(model);
+  PrefixKnown k;
+  k.known = Tensor::zeros(Shape{P * S, 1 + frames, F});
+  for (int64_t p = 0; p < P; ++p)
+    for (int64_t s = 0; s < S; ++s) {
+      float* row = k.known.data() + (p * S + s) * (1 + frames) * F;
+      std::memcpy(row, in.canon.data() + (s * P + p) * kCanon, sizeof(float) * kCanon);
+      const Tensor feats = Tensor::from_vector(
+          Shape{prefix, F}, std::vector<float>(in.features.data() + ((s * P + p) * Tin) * F,
+                                               in.features.data() + ((s * P + p) * Tin + prefix) * F));
+      const Tensor z = data::normalize(feats, mean, std);
+      std::memcpy(row + F, z.data(), sizeof(float) * prefix * F);
+    }
+  k.mask = Tensor::zeros(Shape{1 + frames, F});
+  std::fill_n(k.mask.data(), (1 + prefix) * F, 1.0f);
+  return k;
+}
+
+data::MotionFile complete_prefix(const nn::ComMdm& model, const data::MotionFile& in, const MultiPersonOptions& opt) {
+  PM_CHECK(opt.samples >= 1, "prefix completion: expected at least one sample per input, got ", opt.samples);
+  const int64_t max_frames = model.config.extra.value("max_frames", int64_t{data::kMaxFrames});
+  PM_CHECK(opt.frames >= 1 && opt.frames <= max_frames, "prefix completion: a length of ", opt.frames,
+           " frames is outside this model's range [1, ", max_frames, "]");
+  // Every input sample `samples` times, keeping the (S, P, ...) layout of the file.
+  data::MotionFile rep = in;
+  if (opt.samples > 1) {
+    const int64_t S = in.num_samples();
+    std::vector<int64_t> idx;
+    for (int64_t s = 0; s < S; ++s)
+      for (int64_t k = 0; k < opt.samples; ++k) idx.push_back(s);
+    auto take = [&](const Tensor& t) {
+      const int64_t per = t.numel() / S;
+      Tensor out = Tensor::empty([&] { Shape sh = t.shape(); sh[0] = static_cast<int64_t>(idx.size()); return sh; }());
+      for (size_t i = 0; i < idx.size(); ++i)
+        std::memcpy(out.data() + static_cast<int64_t>(i) * per, t.data() + idx[i] * per, sizeof(float) * per);
+      return out;
+    };
+    rep.joints = take(in.joints);
+    if (in.features.defined()) rep.features = take(in.features);  // (missing ones: prefix_known says so)
+    if (in.canon.defined()) rep.canon = take(in.canon);
+    rep.lengths.clear();
+    if (static_cast<int64_t>(in.texts.size()) == S) rep.texts.clear();
+    for (int64_t s : idx) {
+      rep.lengths.push_back(in.length(s));
+      if (static_cast<int64_t>(in.texts.size()) == S) rep.texts.push_back(in.texts[s]);
+    }
+  }
+  const int64_t S = rep.num_samples(), P = rep.num_persons(), F = model.config.input_feats();
+  NoGradGuard no_grad;
+  const PrefixKnown known = prefix_known(model, rep, opt.frames, opt.prefix);
+  // Unconditional, as the original's UnconditionedModel.
+  CoupledDenoiser denoiser(model, P, Tensor::zeros(Shape{S, model.config.clip_dim}), std::vector<uint8_t>(S, 1),
+                           opt.block, opt.block ? Tensor() : reshape(narrow(narrow(known.known, 1, 0, 1), 2, 0, kCanon),
+                                                                     {P * S, kCanon}));
+  const Tensor z = run(model, denoiser, Shape{P * S, 1 + opt.frames, F}, opt, &known);
+  return persons_to_motion_file(model, z, P, rep.texts);
+}
+
+data::MotionFile persons_to_motion_file(const nn::Mdm& model, const Tensor& z, int64_t persons,
+                                        std::vector<std::string> texts) {
+  const auto [mean, std] = model_normalization(model);
+  return data::persons_to_motion_file(z, persons, mean, std, std::move(texts));
+}
+
+}  // namespace pm::infer

@@ -1,0 +1,84 @@
+// Parallel composition (spec §5.6): P persons sampled together through a ComMDM, each chain seeing
+// the others' current x_t through the communication block. Text to P persons, prefix completion
+// from a multi-person motion file, and the decoding that places every person in one scene through
+// the canon frames. The "no block" variants run the frozen priors alone (each person denoised by
+// itself), the baseline the block is measured against.
+//
+// Layout: the P persons are stacked along the batch, x (P·S, 1+T, F) with rows [p·S, (p+1)·S)
+// person p's, frame 0 the canon frame. One reverse-diffusion loop over the stack is §5.6's
+// p_sample_multi: every person's x̂0 is computed from the pre-step tensors of all persons, then each
+// row takes its own posterior sample with its own noise.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "data/motion_file.h"
+#include "infer/sampler.h"
+#include "nn/commdm.h"
+#include "tensor/progress.h"
+
+namespace pm::infer {
+
+class CoupledDenoiser : public Denoiser {
+ public:
+  // text (S, clip_dim) and uncond (S flags, or empty) are shared by the persons. block = false:
+  // the frozen priors alone, each person's frames from its own prior; the canon frame (which the
+  // priors cannot predict) is `canon` (P·S, 4) or, undefined, the identity pose for everyone.
+  CoupledDenoiser(const nn::ComMdm& model, int64_t persons, Tensor text, std::vector<uint8_t> uncond = {},
+                  bool block = true, Tensor canon = Tensor());
+  // x_t (P·S, 1+T, F) -> x̂0 (P·S, 1+T, F); t must be equal across the persons of a sample.
+  Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) override;
+
+ private:
+  const nn::ComMdm& model_;
+  int64_t persons_;
+  Tensor text_;
+  std::vector<uint8_t> uncond_;
+  bool block_;
+  Tensor canon_;
+};
+
+// The canon numbers of the identity pose (no rotation, at the origin): (c0, c1, c2, c3) = (0.1, 0, 0, 0).
+Tensor identity_canon(int64_t rows);
+
+struct MultiPersonOptions {
+  int64_t persons = 2;
+  int64_t frames = 120;  // text mode: frames per person after the canon frame (the original's 120)
+  int64_t samples = 1;   // per prompt (text) or per input sample (prefix)
+  int64_t prefix = 20;   // prefix mode: known frames after the canon frame (canon + 20, §5.6)
+  int64_t steps = 0;     // respaced sampling steps; 0: the model's default
+  uint64_t seed = 0;
+  bool block = true;     // false: the frozen priors without the block (the baseline)
+  Tensor canon;          // block = false, text mode: (P·S, 4) canon numbers to use (default identity)
+  ProgressFn progress;
+};
+
+// Text to P persons: every prompt gives `samples` scenes; one prompt conditions every person.
+// Guidance 1 as the original (no classifier-free guidance). Throws for an empty prompt, a model
+// trained in prefix mode (it never saw text), lengths outside the model's range, P < 2.
+data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<std::string>& texts,
+                                   const MultiPersonOptions& opt, std::vector<std::string>* unknown = nullptr);
+
+// Prefix completion: `in` holds P persons with /features and /canon (as multi_person_text writes,
+// or `priormdm dataset pairs`); each person's canon frame and first opt.prefix frames are known
+// (inpainted, their noise filtered), the rest up to opt.frames is generated, unconditionally.
+// P is the file's. Throws when features or canon are missing or a sample is shorter than the prefix.
+data::MotionFile complete_prefix(const nn::ComMdm& model, const data::MotionFile& in, const MultiPersonOptions& opt);
+
+// The known part of a prefix completion as model-space tensors: (P·S, 1+T, F) with the canon frame
+// and the first `prefix` frames of each person (normalised), zeros after; `mask` (1+T, F) ones on
+// those frames.
+struct PrefixKnown {
+  Tensor known, mask;
+};
+PrefixKnown prefix_known(const nn::Mdm& model, const data::MotionFile& in, int64_t frames, int64_t prefix);
+
+// Model-space persons (P·S, 1+T, F), canon frame first -> a motion file with P persons: features
+// denormalised, joints by recover_from_ric, every person p > 0 placed relative to person 0 through
+// the decoded canon frames (data::place_person1), /canon the model's 4 numbers per person.
+data::MotionFile persons_to_motion_file(const nn::Mdm& model, const Tensor& z, int64_t persons,
+                                        std::vector<std::string> texts);
+
+}  // namespace pm::infer

@@ -1,0 +1,97 @@
+// ComMDM from the executable, end to end on a small two-person corpus: train a text and a prefix
+// block on a tiny prior (a few steps), sample two persons from text, write the corpus pairs as a
+// motion file, complete their prefixes, run `eval commdm`, and the built-in blocks' defaults.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "data/motion_file.h"
+#include "data/synth/corpus.h"
+#include "nn/mdm.h"
+#include "support/run_cli.h"
+#include "support/temp_dir.h"
+#include "support/tiny_corpus.h"
+#include "train/train_prior.h"
+
+namespace pm {
+namespace {
+
+namespace fs = std::filesystem;
+
+class TwoPersonCli : public testing::TempDirTest {
+ protected:
+  int run(const std::string& args, std::string& out) const {
+    return testing::run_priormdm(args, path("log.txt"), out);
+  }
+};
+
+TEST_F(TwoPersonCli, TrainSampleCompleteAndEvaluate) {
+  testing::write_tiny_corpus(path("single"), 8);
+  train::PriorTrainOptions o;
+  o.data = path("single"), o.out = path("prior.h5");
+  o.model.latent_dim = 32, o.model.layers = 2, o.model.heads = 2, o.model.ff_size = 48, o.model.clip_dim = 16;
+  o.batch = 4, o.steps = 2;
+  train::train_prior(o);
+  data::synth::SynthOptions s;
+  s.seed = 3, s.two_person = true, s.out = path("pairs");
+  s.train_pairs = 3, s.val_pairs = 2, s.test_pairs = 1;
+  data::synth::synthesize_corpus(s);
+
+  std::string out;
+  const std::string common = " --data " + path("pairs") + " --prior " + path("prior.h5") +
+                             " --steps 2 --com-heads 2 --com-ff-size 16";
+  ASSERT_EQ(run("train commdm --mode text --batch 4 --out " + path("text.h5") + common, out), 0) << out;
+  ASSERT_EQ(run("train commdm --mode prefix --batch 4 --out " + path("prefix.h5") + common, out), 0) << out;
+
+  ASSERT_EQ(run("two-person --model " + path("text.h5") + " --text \"two people shake hands\" --frames 16 --steps 4 "
+                "--samples 2 --out " + path("t.h5") + " --html " + path("t.html"),
+                out),
+            0)
+      << out;
+  const data::MotionFile t = data::read_motion_file(path("t.h5"));
+  EXPECT_EQ(t.joints.shape(), (Shape{2, 2, 16, 22, 3}));
+  EXPECT_TRUE(t.canon.defined());
+  EXPECT_GT(fs::file_size(path("t.html")), 1000u);
+
+  ASSERT_EQ(run("dataset pairs --data " + path("pairs") + " --split validation --frames 24 --out " + path("v.h5"), out), 0) << out;
+  ASSERT_EQ(run("two-person --model " + path("prefix.h5") + " --prefix " + path("v.h5") + " --frames 24 --prefix-frames 8 "
+                "--steps 4 --out " + path("c.h5"),
+                out),
+            0)
+      << out;
+  const data::MotionFile v = data::read_motion_file(path("v.h5")), c = data::read_motion_file(path("c.h5"));
+  EXPECT_EQ(c.joints.shape(), v.joints.shape());
+  EXPECT_EQ(c.canon.to_vector(), v.canon.to_vector());
+
+  ASSERT_EQ(run("eval commdm --data " + path("pairs") + " --prefix-model " + path("prefix.h5") + " --text-model " +
+                path("text.h5") + " --steps 3 --samples 1 --crops 1 --json " + path("e.json"),
+                out),
+            0)
+      << out;
+  EXPECT_NE(out.find("zero_velocity"), std::string::npos) << out;
+  EXPECT_NE(out.find("no_block"), std::string::npos) << out;
+  std::ifstream ej(path("e.json"));
+  const nlohmann::json j = nlohmann::json::parse(ej);
+  ASSERT_EQ(j.at("prefix").size(), 3u);  // zero_velocity, no_block, the block
+  ASSERT_EQ(j.at("text").size(), 3u);    // corpus, commdm, no_block
+  EXPECT_EQ(j.at("gates").size(), 5u);
+  for (const auto& row : j.at("prefix")) EXPECT_GT(row.at("global").at(2).get<double>(), 0.0);
+
+  // Errors: a text prompt for a prefix block, a single-person file as a prefix, a block mismatch on resume.
+  EXPECT_NE(run("two-person --model " + path("prefix.h5") + " --text hi --out " + path("x.h5"), out), 0);
+  EXPECT_NE(out.find("prefix mode"), std::string::npos) << out;
+  EXPECT_NE(run("two-person --model " + path("prefix.h5") + " --prefix " + path("prior.h5") +
+                " --out " + path("x.h5"),
+                out),
+            0);
+  EXPECT_NE(run("train commdm --mode text --resume --batch 8 --out " + path("text.h5") + common, out), 0);
+  EXPECT_NE(out.find("cannot resume"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(path("x.h5")));
+}
+
+}  // namespace
+}  // namespace pm
