@@ -1,5 +1,6 @@
 // Subcommands that inspect or convert: info, denoise (the parity harness), export, pack.
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
 
@@ -10,6 +11,7 @@
 #include "data/motion_file.h"
 #include "infer/denoise_file.h"
 #include "nn/checkpoint.h"
+#include "nn/commdm.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
 
@@ -77,7 +79,7 @@ void add_export(CLI::App& app) {
 
 void add_pack(CLI::App& app) {
   struct Opts {
-    std::string in, out;
+    std::string in, out, prior_file;
     int64_t sampling_steps = -1;
     int deflate = 6;
   };
@@ -90,8 +92,13 @@ void add_pack(CLI::App& app) {
                                                          "default)")
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--deflate", o->deflate, "Deflate level 0..9")->capture_default_str()->check(CLI::Range(0, 9));
+  cmd->add_option("--prior-file", o->prior_file, "ComMDM only: store the block alone, naming this prior checkpoint "
+                                                 "(which must hold exactly the ComMDM's prior weights)")
+      ->check(CLI::ExistingFile);
   cmd->callback([o] {
     nn::Checkpoint ck = nn::load_checkpoint(o->in);
+    if (!o->prior_file.empty())
+      ck = nn::block_only_checkpoint(ck, o->prior_file, std::filesystem::absolute(o->out).parent_path().string());
     ck.optimizer.clear();
     ck.deflate = o->deflate;
     if (o->sampling_steps >= 0) ck.config["sampling_steps"] = o->sampling_steps;

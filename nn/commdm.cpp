@@ -4,6 +4,8 @@
 #include "nn/config_json.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <filesystem>
 
 namespace pm::nn {
 
@@ -197,7 +199,93 @@ std::unique_ptr<ComMdm> commdm_from_prior(const std::string& prior_path, ComMdmC
   return m;
 }
 
-std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck, const std::string& path) {
+std::string prior_fingerprint(const NamedTensors& prior_state) {
+  uint64_t h = 1469598103934665603ull;
+  auto mix = [&](const void* p, size_t n) {
+    const auto* b = static_cast<const unsigned char*>(p);
+    for (size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  };
+  std::vector<std::pair<std::string, Tensor>> sorted(prior_state.begin(), prior_state.end());
+  std::sort(sorted.begin(), sorted.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  const auto regen = Mdm::regenerable_keys();
+  for (const auto& [key, t] : sorted) {
+    if (std::find(regen.begin(), regen.end(), key) != regen.end()) continue;
+    mix(key.data(), key.size());
+    for (int64_t d = 0; d < t.ndim(); ++d) {
+      const int64_t n = t.size(d);
+      mix(&n, sizeof n);
+    }
+    mix(t.data(), sizeof(float) * static_cast<size_t>(t.numel()));
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+  return hex;
+}
+
+namespace {
+// A prior's state back from its renamed ComMDM keys (the inverse of split_prior_state).
+NamedTensors unsplit_prior_state(const NamedTensors& state, int64_t split) {
+  NamedTensors out;
+  for (const auto& [key, t] : state) {
+    if (key.rfind("multi_person.", 0) == 0) continue;
+    std::string k = key;
+    for (const auto& [from, offset] : {std::pair<std::string, int64_t>{"seqTransEncoder_start.layers.", 0},
+                                       std::pair<std::string, int64_t>{"seqTransEncoder_end.layers.", split}})
+      if (key.rfind(from, 0) == 0) {
+        const std::string rest = key.substr(from.size());
+        const size_t dot = rest.find('.');
+        k = "seqTransEncoder.layers." + std::to_string(std::stoll(rest.substr(0, dot)) + offset) + rest.substr(dot);
+      }
+    out.emplace_back(k, t);
+  }
+  return out;
+}
+}  // namespace
+
+Checkpoint block_only_checkpoint(const Checkpoint& ck, const std::string& prior_path, const std::string& out_dir) {
+  PM_CHECK(ComMdmConfig::is_commdm(ck.config), "pack --prior-file: the input is not a ComMDM checkpoint");
+  PM_CHECK(!ck.config.contains("prior_file"), "pack --prior-file: the input is already block-only");
+  const ComMdmConfig c = ComMdmConfig::from_json(ck.config);
+  const Checkpoint prior = load_checkpoint(prior_path);
+  const std::string want = prior_fingerprint(prior.state_dict);
+  const std::string have = prior_fingerprint(unsplit_prior_state(ck.state_dict, c.split));
+  PM_CHECK(want == have, "pack --prior-file: ", prior_path, "'s weights are not the prior inside this ComMDM (fingerprint ",
+           want, ", the ComMDM's prior ", have, ")");
+  Checkpoint out = ck;
+  out.state_dict.clear();
+  for (const auto& [key, t] : ck.state_dict)
+    if (key.rfind("multi_person.", 0) == 0) out.state_dict.emplace_back(key, t);
+  out.config["prior_file"] = std::filesystem::relative(std::filesystem::absolute(prior_path),
+                                                        std::filesystem::absolute(out_dir)).generic_string();
+  out.config["prior_fingerprint"] = want;
+  return out;
+}
+
+std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck_in, const std::string& path) {
+  Checkpoint ck_prior_merged;
+  const Checkpoint* use = &ck_in;
+  if (ck_in.config.is_object() && ck_in.config.contains("prior_file")) {
+    // Block-only: the prior's weights come from the file it names, checked by fingerprint.
+    PM_CHECK(ck_in.config["prior_file"].is_string() && ck_in.config.contains("prior_fingerprint"), path,
+             ": prior_file must be a path string, with prior_fingerprint beside it");
+    const std::filesystem::path prior_path =
+        std::filesystem::path(path).parent_path() / ck_in.config["prior_file"].get<std::string>();
+    PM_CHECK(std::filesystem::exists(prior_path), path, ": its prior ", prior_path.string(), " is missing (the block "
+             "is stored without the prior's weights)");
+    const Checkpoint prior = load_checkpoint(prior_path.string());
+    const std::string got = prior_fingerprint(prior.state_dict), want = ck_in.config["prior_fingerprint"];
+    PM_CHECK(got == want, path, ": its prior ", prior_path.string(), " has other weights than the block was trained "
+             "on (fingerprint ", got, ", expected ", want, "); the block needs the prior it was trained with");
+    ck_prior_merged = ck_in;
+    ck_prior_merged.config.erase("prior_file");
+    ck_prior_merged.config.erase("prior_fingerprint");
+    int64_t split = ck_in.config.value("multi_backbone_split", int64_t{0});
+    NamedTensors merged = split_prior_state(prior.state_dict, split);
+    merged.insert(merged.end(), ck_in.state_dict.begin(), ck_in.state_dict.end());
+    ck_prior_merged.state_dict = std::move(merged);
+    use = &ck_prior_merged;
+  }
+  const Checkpoint& ck = *use;
   PM_CHECK(ComMdmConfig::is_commdm(ck.config), path,
            ": not a ComMDM checkpoint (its config has no multi_backbone_split); for a single-person prior use "
            "`priormdm train commdm --prior ", path, "`");

@@ -97,4 +97,14 @@ std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck, const std::
 // The renamed state dict of a single-person prior for a ComMDM split after layer `split`.
 NamedTensors split_prior_state(const NamedTensors& prior, int64_t split);
 
+// Block-only files: a ComMDM checkpoint whose state dict holds only multi_person.* and whose config
+// names its prior ("prior_file", relative to the checkpoint's folder) with the prior's fingerprint
+// ("prior_fingerprint"). Loading reads the prior from that file and refuses one whose weights
+// differ, so a shipped block costs its own 1.7 M parameters, not another copy of the prior.
+// The fingerprint: FNV-1a (64 bit, hex) over the prior's non-regenerable keys, shapes and float bytes.
+std::string prior_fingerprint(const NamedTensors& prior_state);
+// `ck` (a whole ComMDM checkpoint) as a block-only one whose prior is `prior_path`; throws unless
+// that file's weights are exactly the ones inside `ck`. `out_dir` is where the result will live.
+Checkpoint block_only_checkpoint(const Checkpoint& ck, const std::string& prior_path, const std::string& out_dir);
+
 }  // namespace pm::nn

@@ -4,6 +4,7 @@
 // the prior kept in eval mode in training, P > 2 persons, and config and input errors.
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <map>
 
 #include "nn/commdm.h"
@@ -102,6 +103,34 @@ TEST(ComMdm, LoadsASinglePersonPriorWithTheSplitRenames) {
   deep.split = 4;
   testing::expect_error([&] { nn::commdm_from_prior(dir.file("prior.h5"), deep, block_init); },
                         {"has 3 layers", "after layer 4"});
+}
+
+TEST(ComMdm, BlockOnlyFilesLoadTheirPriorAndCheckIt) {
+  testing::TempDir dir;
+  const nn::ComMdmConfig c = tiny(2);
+  Generator init(3);
+  nn::Mdm prior(c.prior, init);
+  nn::save_mdm(dir.file("prior.h5"), prior);
+  Generator block_init(4);
+  auto com = nn::commdm_from_prior(dir.file("prior.h5"), c, block_init);
+  nn::Checkpoint whole;
+  whole.state_dict = com->state_dict(), whole.config = com->com_config.to_json();
+  const nn::Checkpoint slim = nn::block_only_checkpoint(whole, dir.file("prior.h5"), dir.path.string());
+  for (const auto& [k, t] : slim.state_dict) EXPECT_EQ(k.rfind("multi_person.", 0), 0u) << k;
+  EXPECT_EQ(slim.config.at("prior_file"), "prior.h5");  // relative to the block's folder
+  nn::save_checkpoint(dir.file("block.h5"), slim);
+  std::map<std::string, std::vector<float>> a, b;
+  for (const auto& [k, t] : com->state_dict()) a[k] = t.to_vector();
+  for (const auto& [k, t] : nn::load_commdm(dir.file("block.h5"))->state_dict()) b[k] = t.to_vector();
+  EXPECT_EQ(a, b);
+  // Another prior under that name is refused, and so is a missing one.
+  Generator other(5);
+  nn::save_mdm(dir.file("prior.h5"), nn::Mdm(c.prior, other));
+  testing::expect_error([&] { nn::load_commdm(dir.file("block.h5")); }, {"other weights than the block was trained on"});
+  testing::expect_error([&] { nn::block_only_checkpoint(whole, dir.file("prior.h5"), dir.path.string()); },
+                        {"not the prior inside this ComMDM"});
+  std::filesystem::remove(dir.file("prior.h5"));
+  testing::expect_error([&] { nn::load_commdm(dir.file("block.h5")); }, {"prior.h5", "is missing"});
 }
 
 // 50 AdamW steps on an x0-MSE of the current person: only the block moves, and the prior's
