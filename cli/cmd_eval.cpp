@@ -141,7 +141,9 @@ void add_eval(CLI::App& app) {
   com->add_flag("--no-prefix", c->no_prefix, "Skip the prefix evaluation");
   com->add_option("--crops", c->e.crops, "Windows per validation sequence")->capture_default_str()->check(CLI::PositiveNumber);
   com->add_option("--samples", c->e.samples, "Text scenes per interaction family")->capture_default_str()->check(CLI::PositiveNumber);
-  com->add_option("--steps", c->e.steps, "Sampling steps (0: the model's default)")->capture_default_str();
+  com->add_option("--steps", c->e.steps, "Sampling steps (0: the model's default)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   com->add_option("--seed", c->e.seed, "Seed of the sampling")->capture_default_str();
   com->add_option("--json", c->json, "Also write the scores as JSON here");
   com->callback([c] {

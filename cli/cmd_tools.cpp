@@ -97,8 +97,14 @@ void add_pack(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->callback([o] {
     nn::Checkpoint ck = nn::load_checkpoint(o->in);
-    if (!o->prior_file.empty())
-      ck = nn::block_only_checkpoint(ck, o->prior_file, std::filesystem::absolute(o->out).parent_path().string());
+    const std::filesystem::path out_dir = std::filesystem::absolute(o->out).parent_path();
+    if (!o->prior_file.empty()) {
+      ck = nn::block_only_checkpoint(ck, o->prior_file, out_dir.string());
+    } else if (ck.config.is_object() && ck.config.contains("prior_file") && ck.config["prior_file"].is_string()) {
+      // A block-only file names its prior relative to its folder: rebase onto the output's.
+      const auto prior = std::filesystem::absolute(o->in).parent_path() / ck.config["prior_file"].get<std::string>();
+      ck.config["prior_file"] = std::filesystem::relative(prior, out_dir).generic_string();
+    }
     ck.optimizer.clear();
     ck.deflate = o->deflate;
     if (o->sampling_steps >= 0) ck.config["sampling_steps"] = o->sampling_steps;

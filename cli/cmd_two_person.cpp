@@ -51,12 +51,18 @@ void add_two_person(CLI::App& app) {
       ->capture_default_str()
       ->excludes(prefix_opt)
       ->check(CLI::Range(int64_t{2}, int64_t{16}));
-  auto* sec = cmd->add_option("--seconds", o->seconds, "Length in seconds (20 fps; default 6 for text, 4 for prefix)");
-  cmd->add_option("--frames", o->frames, "Length in frames")->excludes(sec);
-  cmd->add_option("--prefix-frames", o->m.prefix, "Known frames after the canon frame (prefix mode)")->capture_default_str();
+  auto* sec = cmd->add_option("--seconds", o->seconds, "Length in seconds (20 fps; default 6 for text, 4 for prefix)")
+                  ->check(CLI::PositiveNumber);
+  cmd->add_option("--frames", o->frames, "Length in frames")->excludes(sec)->check(CLI::PositiveNumber);
+  cmd->add_option("--prefix-frames", o->m.prefix, "Known frames after the canon frame (prefix mode; default: the "
+                                                  "block's training prefix, 20)")
+      ->excludes(text)
+      ->check(CLI::NonNegativeNumber);
   cmd->add_option("--samples", o->m.samples, "Samples per prompt or input scene")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o->m.seed, "Random seed")->capture_default_str();
-  cmd->add_option("--steps", o->m.steps, "Sampling steps (respaced; 0: the model's default)")->capture_default_str();
+  cmd->add_option("--steps", o->m.steps, "Sampling steps (respaced; 0: the model's default)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--no-block", o->no_block, "Baseline: the frozen priors alone, without the communication block");
   cmd->add_option("--model", o->model, "ComMDM checkpoint (default: the built-in text or prefix block)");
   add_output_options(cmd, o->out);

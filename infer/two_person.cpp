@@ -117,7 +117,13 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
   return persons_to_motion_file(model, z, P, rows);
 }
 
+int64_t trained_prefix(const nn::Mdm& model) {
+  const auto& tc = model.config.extra.value("train_commdm", nlohmann::json::object());
+  return tc.is_object() && tc.contains("prefix") && tc["prefix"].is_number_integer() ? tc["prefix"].get<int64_t>() : 20;
+}
+
 PrefixKnown prefix_known(const nn::Mdm& model, const data::MotionFile& in, int64_t frames, int64_t prefix) {
+  data::validate_motion_file(in, "prefix completion input");
   PM_CHECK(in.multi_person() && in.num_persons() >= 2, "prefix completion: expected a motion file with at least 2 "
            "persons, got joints ", in.joints.shape());
   PM_CHECK(in.features.defined(), "prefix completion: the motion file has no /features (the persons' HumanML3D "
@@ -149,7 +155,10 @@ PrefixKnown prefix_known(const nn::Mdm& model, const data::MotionFile& in, int64
   return k;
 }
 
-data::MotionFile complete_prefix(const nn::ComMdm& model, const data::MotionFile& in, const MultiPersonOptions& opt) {
+data::MotionFile complete_prefix(const nn::ComMdm& model, const data::MotionFile& in, const MultiPersonOptions& opt_in) {
+  data::validate_motion_file(in, "prefix completion input");
+  MultiPersonOptions opt = opt_in;
+  if (opt.prefix < 0) opt.prefix = trained_prefix(model);
   PM_CHECK(opt.samples >= 1, "prefix completion: expected at least one sample per input, got ", opt.samples);
   const int64_t max_frames = model.config.extra.value("max_frames", int64_t{data::kMaxFrames});
   PM_CHECK(opt.frames >= 1 && opt.frames <= max_frames, "prefix completion: a length of ", opt.frames,

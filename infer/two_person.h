@@ -47,7 +47,8 @@ struct MultiPersonOptions {
   int64_t persons = 2;
   int64_t frames = 120;  // text mode: frames per person after the canon frame (the original's 120)
   int64_t samples = 1;   // per prompt (text) or per input sample (prefix)
-  int64_t prefix = 20;   // prefix mode: known frames after the canon frame (canon + 20, §5.6)
+  int64_t prefix = -1;   // prefix mode: known frames after the canon frame; < 0: the block's training
+                         // prefix (train_commdm.prefix, 20 as §5.6 when absent)
   int64_t steps = 0;     // respaced sampling steps; 0: the model's default
   uint64_t seed = 0;
   bool block = true;     // false: the frozen priors without the block (the baseline)
@@ -66,6 +67,9 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
 // (inpainted, their noise filtered), the rest up to opt.frames is generated, unconditionally.
 // P is the file's. Throws when features or canon are missing or a sample is shorter than the prefix.
 data::MotionFile complete_prefix(const nn::ComMdm& model, const data::MotionFile& in, const MultiPersonOptions& opt);
+
+// The prefix a block was trained with (config train_commdm.prefix), 20 when it does not say.
+int64_t trained_prefix(const nn::Mdm& model);
 
 // The known part of a prefix completion as model-space tensors: (P·S, 1+T, F) with the canon frame
 // and the first `prefix` frames of each person (normalised), zeros after; `mask` (1+T, F) ones on

@@ -168,6 +168,8 @@ NamedTensors split_prior_state(const NamedTensors& prior, int64_t split) {
     const std::string rest = key.substr(from.size());
     const size_t dot = rest.find('.');
     PM_CHECK(dot != std::string::npos && dot > 0, "ComMDM: unexpected prior key ", key);
+    PM_CHECK(rest.find_first_not_of("0123456789") == dot, "ComMDM: unexpected prior key ", key,
+             " (expected seqTransEncoder.layers.<k>.<name>)");
     const int64_t k = std::stoll(rest.substr(0, dot));
     const std::string tail = rest.substr(dot);
     out.emplace_back(k < split ? "seqTransEncoder_start.layers." + std::to_string(k) + tail
@@ -234,6 +236,8 @@ NamedTensors unsplit_prior_state(const NamedTensors& state, int64_t split) {
       if (key.rfind(from, 0) == 0) {
         const std::string rest = key.substr(from.size());
         const size_t dot = rest.find('.');
+        PM_CHECK(dot != std::string::npos && dot > 0 && rest.find_first_not_of("0123456789") == dot,
+                 "ComMDM: unexpected key ", key, " (expected ", from, "<k>.<name>)");
         k = "seqTransEncoder.layers." + std::to_string(std::stoll(rest.substr(0, dot)) + offset) + rest.substr(dot);
       }
     out.emplace_back(k, t);
@@ -266,7 +270,9 @@ std::unique_ptr<ComMdm> commdm_from_checkpoint(const Checkpoint& ck_in, const st
   const Checkpoint* use = &ck_in;
   if (ck_in.config.is_object() && ck_in.config.contains("prior_file")) {
     // Block-only: the prior's weights come from the file it names, checked by fingerprint.
-    PM_CHECK(ck_in.config["prior_file"].is_string() && ck_in.config.contains("prior_fingerprint"), path,
+    PM_CHECK(ck_in.config["prior_file"].is_string() && ck_in.config.contains("prior_fingerprint") &&
+                 ck_in.config["prior_fingerprint"].is_string(),
+             path,
              ": prior_file must be a path string, with prior_fingerprint beside it");
     const std::filesystem::path prior_path =
         std::filesystem::path(path).parent_path() / ck_in.config["prior_file"].get<std::string>();

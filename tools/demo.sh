@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The README's first command: installs the dependencies, builds, and runs DoubleTake with the
 # built-in prior (data/models/prior.h5): four intervals, each with its own prompt, joined into one
-# continuous motion, written as an HDF5 motion file and a self-contained HTML viewer.
+# continuous motion, written as an HDF5 motion file and a self-contained HTML viewer; then two
+# persons from text with the built-in ComMDM block (data/models/commdm_text.h5).
 #   bash tools/demo.sh [OUT_DIR]     (default: demo/ in the repository, which git ignores)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -16,5 +17,8 @@ mkdir -p "$out"
   --text "a person stands up and waves the right hand" --seconds 6 \
   --text "a person runs in a circle" --seconds 6 \
   --seed 0 --out "$out/double_take.h5" --html "$out/double_take.html"
+"$root/build/priormdm" two-person --text "two people shake hands" --samples 2 --seed 0 \
+  --out "$out/two_person.h5" --html "$out/two_person.html"
 echo "demo: the motion is in $out/double_take.h5; open $out/double_take.html in a browser to watch it"
 echo "      (orange: intervals, purple: handshakes, blue: the second take's refined transitions)"
+echo "      two persons from the built-in ComMDM block: $out/two_person.html"

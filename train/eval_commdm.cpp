@@ -279,7 +279,8 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
     const InteractionRow &c = r.text[1], &n = r.text[2];
     r.gates.push_back({"distance_err", c.distance_err, n.distance_err, false, true});
     r.gates.push_back({"facing_err", c.facing_err, n.facing_err, false, true});
-    r.gates.push_back({"contact_err", c.contact_err, n.contact_err, false, true});
+    if (std::any_of(r.families.begin(), r.families.end(), hands_meet))  // only where hands meet
+      r.gates.push_back({"contact_err", c.contact_err, n.contact_err, false, true});
     r.gates.push_back({"overlap_err", c.overlap_err, n.overlap_err, false, true});
   }
   return r;

@@ -106,10 +106,17 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   // checkpoints) use the folder's Mean/Std, the HumanML3D statistics for 3DPW.
   if (model->config.extra.contains("normalization")) std::tie(dopt.mean, dopt.std) = infer::model_normalization(*model);
   data::TwoPersonDataset ds(opt.data, split_list(opt.splits), dopt);
+  if (!model->config.extra.contains("normalization"))  // sampling needs the statistics the block saw
+    model->config.extra["normalization"] = {{"mean", ds.mean().to_vector()}, {"std", ds.std_dev().to_vector()}};
 
   if (!opt.resume) {
     settings["sequences"] = ds.num_sequences();
     model->config.extra["train_commdm"] = settings;
+  } else {
+    check_resume_settings("train commdm", opt.out,
+                          {{"sequences", model->config.extra.value("train_commdm", nlohmann::json::object())
+                                             .value("sequences", ds.num_sequences())}},
+                          {{"sequences", ds.num_sequences()}});
   }
   const nn::MdmConfig& mc = model->config;
   infer::DiffusionConfig dc;

@@ -34,6 +34,8 @@ std::vector<std::pair<int64_t, double>> read_log(const std::string& path, int64_
 
 ResumePoint resume_point(const char* what, const std::string& path, const nn::Checkpoint& ck) {
   PM_CHECK(ck.step >= 0, what, ": ", path, " has no training step to resume from");
+  PM_CHECK(!ck.optimizer.empty(), what, ": ", path, " has no optimizer state (a packed checkpoint?); resume from the "
+           "training checkpoint itself");
   return {ck.step, read_log(path + ".loss.csv", ck.step)};
 }
 
@@ -44,7 +46,9 @@ void check_resume_settings(const char* what, const std::string& path, const nloh
   for (const auto& [key, value] : stored.items()) {
     if (!now.contains(key) || now[key] == value) continue;
     // JSON keeps 1e-4 as a double either way; compare numbers as numbers (64 == 64.0).
-    if (value.is_number() && now[key].is_number() && value.get<double>() == now[key].get<double>()) continue;
+    if ((value.is_number_float() || now[key].is_number_float()) && value.is_number() && now[key].is_number() &&
+        value.get<double>() == now[key].get<double>())
+      continue;
     std::string flag = key;
     for (char& c : flag)
       if (c == '_') c = '-';

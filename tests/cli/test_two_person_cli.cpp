@@ -11,6 +11,7 @@
 
 #include "data/motion_file.h"
 #include "data/synth/corpus.h"
+#include "nn/commdm.h"
 #include "nn/mdm.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
@@ -91,6 +92,25 @@ TEST_F(TwoPersonCli, TrainSampleCompleteAndEvaluate) {
   EXPECT_NE(run("train commdm --mode text --resume --batch 8 --out " + path("text.h5") + common, out), 0);
   EXPECT_NE(out.find("cannot resume"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(path("x.h5")));
+}
+
+TEST_F(TwoPersonCli, TheBuiltInBlocksRunWithTheBuiltInPrior) {
+  // Both shipped blocks are block-only files that name data/models/prior.h5 and its fingerprint:
+  // loading them checks that the shipped prior is the one they were trained on.
+  const std::string models = std::string(PM_SOURCE_DIR) + "/data/models/";
+  for (const char* mode : {"text", "prefix"}) {
+    const nn::Checkpoint ck = nn::load_checkpoint(models + "commdm_" + mode + ".h5");
+    EXPECT_EQ(ck.config.at("prior_file"), "prior.h5") << mode;
+    EXPECT_EQ(ck.config.at("train_commdm").at("mode"), mode);
+    EXPECT_EQ(nn::load_commdm(models + "commdm_" + mode + ".h5")->config.layers,
+              nn::load_mdm(models + "prior.h5")->config.layers);
+  }
+  std::string out;
+  ASSERT_EQ(run("two-person --text \"two people shake hands\" --steps 5 --out " + path("t.h5"), out), 0) << out;
+  EXPECT_EQ(data::read_motion_file(path("t.h5")).joints.shape(), (Shape{1, 2, 120, 22, 3}));
+  ASSERT_EQ(run("two-person --text \"three people walk side by side\" --persons 3 --seconds 2 --steps 5 --out " +
+                path("t3.h5"), out), 0) << out;
+  EXPECT_EQ(data::read_motion_file(path("t3.h5")).num_persons(), 3);
 }
 
 }  // namespace

@@ -77,8 +77,10 @@ TEST_F(TwoPerson, CoupledDenoiserIsTheModelOnStackedPersons) {
   const Tensor canon = testing::rand_input(Shape{2 * S, 4}, 10, false);
   infer::CoupledDenoiser alone(*com_, 2, text, {}, false, canon);
   const Tensor y = alone.predict_x0(x, std::vector<int64_t>(4, 30));
+  const auto prior = nn::load_mdm((dir_ / "m.h5").string());  // the single-person prior itself
+  prior->eval();
   for (int64_t p = 0; p < 2; ++p) {
-    const Tensor own = com_->forward(narrow(rows(x, p * S, S), 1, 1, T1 - 1), IndexTensor(Shape{S}, {30, 30}), text);
+    const Tensor own = prior->forward(narrow(rows(x, p * S, S), 1, 1, T1 - 1), IndexTensor(Shape{S}, {30, 30}), text);
     EXPECT_EQ(narrow(rows(y, p * S, S), 1, 1, T1 - 1).to_vector(), own.to_vector());
     for (int64_t s = 0; s < S; ++s)
       for (int64_t k = 0; k < F; ++k)
@@ -110,10 +112,12 @@ TEST_F(TwoPerson, EachPersonReadsTheOthersOnlyThroughTheBlock) {
 TEST_F(TwoPerson, TextSamplingLayoutAndDeterminism) {
   infer::MultiPersonOptions o = options();
   o.samples = 2;
+  const int threads = num_threads();
   set_num_threads(1);
   const data::MotionFile a = infer::multi_person_text(*com_, {"a person walks", "two people wave"}, o);
-  set_num_threads(2);
+  set_num_threads(2);  // (the suite runs with OMP_NUM_THREADS=2)
   const data::MotionFile b = infer::multi_person_text(*com_, {"a person walks", "two people wave"}, o);
+  set_num_threads(threads);
   ASSERT_EQ(a.joints.shape(), (Shape{4, 2, 12, 22, 3}));
   EXPECT_EQ(a.features.shape(), (Shape{4, 2, 12, 263}));
   EXPECT_EQ(a.canon.shape(), (Shape{4, 2, 4}));
@@ -201,10 +205,19 @@ TEST_F(TwoPerson, BadRequestsFailClearly) {
   o = options();
   o.frames = 500;
   testing::expect_error([&] { infer::multi_person_text(*com_, {"walk"}, o); }, {"500 frames", "range"});
-  // A block trained in prefix mode never saw text.
-  com_->config.extra["train_commdm"] = {{"mode", "prefix"}};
-  testing::expect_error([&] { infer::multi_person_text(*com_, {"walk"}, options()); }, {"prefix mode", "cannot follow text"});
-  com_->config.extra.erase("train_commdm");
+  // A block trained in prefix mode never saw text (a copy of the suite's model, marked so).
+  nn::Checkpoint ck;
+  ck.state_dict = com_->state_dict();
+  nn::ComMdmConfig cc = com_->com_config;
+  cc.prior = com_->config;
+  cc.prior.extra["train_commdm"] = {{"mode", "prefix"}, {"prefix", 4}};
+  ck.config = cc.to_json();
+  const auto prefix_block = nn::commdm_from_checkpoint(ck, "prefix_block.h5");
+  prefix_block->eval();
+  testing::expect_error([&] { infer::multi_person_text(*prefix_block, {"walk"}, options()); },
+                        {"prefix mode", "cannot follow text"});
+  EXPECT_EQ(infer::trained_prefix(*prefix_block), 4);
+  EXPECT_EQ(infer::trained_prefix(*com_), 20);
   // /canon needs a multi-person file of the right shape.
   data::MotionFile mf = pairs(16);
   mf.canon = Tensor::zeros(Shape{1, 2, 4});
