@@ -3,15 +3,19 @@
 // naive concatenation, the first take and DoubleTake on the same packed test prompts; `priormdm
 // eval commdm`: ComMDM's prefix completion and text-to-two-person evidence. Each prints a table
 // and can write JSON.
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
+#include <vector>
 
 #include "cli/commands.h"
 #include "cli/progress.h"
 #include "train/eval_commdm.h"
+#include "train/eval_control.h"
 #include "train/eval_double_take.h"
 #include "train/eval_prior.h"
 
@@ -119,6 +123,57 @@ void add_eval(CLI::App& app) {
     run_eval(d->f, [&](const nn::Mdm& model, const train::Evaluator& ev, ProgressFn progress) {
       d->e.progress = std::move(progress);
       return train::evaluate_double_take(model, ev, d->e);
+    });
+  });
+
+  struct CtlOpts {
+    train::ControlEvalOptions e;
+    EvalFiles f;
+    std::vector<std::string> models, blends;
+  };
+  auto k = std::make_shared<CtlOpts>();
+  auto* ctl = eval->add_subcommand("control", "Joint control: trajectory, location and average error, foot skating and "
+                                              "accuracy at dense and sparse keyframes, for plain inpainting, the "
+                                              "fine-tuned models and their blends");
+  add_file_options(ctl, k->f);
+  ctl->get_option("--model")->description("The plain prior (the inpainting baseline)");
+  ctl->add_option("--control-model", k->models, "Fine-tuned control model: a checkpoint or a shipped one by mask name "
+                                                "(repeat)")
+      ->required();
+  ctl->add_option("--blend", k->blends, "A blend of --control-model entries, comma-separated (repeat)");
+  ctl->add_option("--motions", k->e.motions, "Test motions (control signals)")->capture_default_str()->check(CLI::PositiveNumber);
+  ctl->add_option("--densities", k->e.densities, "Keyframes per motion, comma-separated (0: every frame)")
+      ->delimiter(',')
+      ->capture_default_str();
+  ctl->add_option("--steps", k->e.steps, "Sampling steps (0: the model's default)")->capture_default_str();
+  ctl->add_option("--guidance", k->e.guidance, "Classifier-free guidance scale")->capture_default_str();
+  ctl->add_option("--guidance-steps", k->e.guidance_steps, "Also evaluate each fine-tune with spatial guidance at the "
+                                                           "last N steps (0: off)")
+      ->capture_default_str();
+  ctl->add_option("--seed", k->e.seed, "Seed of the motion draw, keyframes and sampling")->capture_default_str();
+  ctl->add_option("--json", k->f.json, "Also write the scores as JSON here");
+  ctl->callback([k] {
+    k->e.data = k->f.data;
+    std::vector<std::unique_ptr<nn::Mdm>> owned;
+    std::vector<train::ControlModel> singles;
+    for (const auto& m : k->models) {
+      owned.push_back(load_prior(control_model_path(m)));
+      singles.push_back({m, owned.back().get()});
+    }
+    std::vector<std::vector<int>> blends;
+    for (const auto& b : k->blends) {
+      std::vector<int> members;
+      std::stringstream ss(b);
+      for (std::string name; std::getline(ss, name, ',');) {
+        const auto it = std::find(k->models.begin(), k->models.end(), name);
+        if (it == k->models.end()) throw Error("eval control: --blend " + b + " names " + name + ", which is no --control-model");
+        members.push_back(static_cast<int>(it - k->models.begin()));
+      }
+      blends.push_back(members);
+    }
+    run_eval(k->f, [&](const nn::Mdm& prior, const train::Evaluator& ev, ProgressFn progress) {
+      k->e.progress = std::move(progress);
+      return train::evaluate_control(prior, singles, blends, ev, k->e);
     });
   });
 

@@ -1,13 +1,16 @@
 // `priormdm train prior`: train an MDM prior (with the built-in text encoder) on a HumanML3D-layout
 // folder, with a progress bar, atomic checkpoints and exact resume; `priormdm train classifier`:
 // the evaluator's motion classifier on a corpus's action families (families.txt); `priormdm train
-// commdm`: ComMDM's communication block on two-person sequences, the prior frozen.
+// commdm`: ComMDM's communication block on two-person sequences, the prior frozen; `priormdm train
+// control`: a prior fine-tuned for joint control (DiffusionBlending's models).
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "cli/commands.h"
 #include "cli/progress.h"
+#include "data/masks.h"
 #include "train/train_classifier.h"
 #include "train/train_commdm.h"
 #include "train/train_prior.h"
@@ -49,6 +52,37 @@ void add_train(CLI::App& app) {
     bar.finish();
     std::printf("wrote %s at step %lld (loss %.4f); loss log %s.loss.csv\n", o->out.c_str(),
                 static_cast<long long>(r.step), r.loss, o->out.c_str());
+  });
+
+  auto f = std::make_shared<train::PriorTrainOptions>();
+  f->init_from = default_model_path();
+  auto mask_text = std::make_shared<std::vector<std::string>>();
+  auto* ctl = train->add_subcommand("control", "Fine-tune a prior for joint control: the masked features of x_t stay "
+                                               "clean (noise-filtered inpainting, spec §6.2)");
+  ctl->add_option("--prior", f->init_from, "Prior checkpoint to start from (a fresh run)")->capture_default_str();
+  ctl->add_option("--mask", *mask_text, "Control mask names, repeatable or comma-separated (root_horizontal, left_wrist, "
+                                        "right_foot, ...)")
+      ->required();
+  ctl->add_option("--data", f->data, "HumanML3D-layout folder (e.g. from `priormdm dataset synth`)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  ctl->add_option("--out", f->out, "Checkpoint to write (.h5); the loss log goes beside it")->required();
+  ctl->add_flag("--resume", f->resume, "Continue from --out (weights, optimizer state and step)");
+  ctl->add_option("--steps", f->steps, "Total fine-tuning steps")->capture_default_str()->check(CLI::PositiveNumber);
+  ctl->add_option("--batch", f->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
+  ctl->add_option("--lr", f->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  ctl->add_option("--save-every", f->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
+  ctl->add_option("--seed", f->seed, "Seed of every random draw")->capture_default_str();
+  ctl->callback([f, mask_text] {
+    f->masks.clear();
+    for (const auto& m : *mask_text)
+      for (auto& name : data::parse_mask_names(m)) f->masks.push_back(name);
+    Progress bar("train");
+    f->progress = bar.callback();
+    const train::TrainResult r = train::train_control(*f);
+    bar.finish();
+    std::printf("wrote %s at step %lld (loss %.4f); loss log %s.loss.csv\n", f->out.c_str(),
+                static_cast<long long>(r.step), r.loss, f->out.c_str());
   });
 
   auto c = std::make_shared<train::ClassifierTrainOptions>();

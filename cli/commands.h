@@ -25,12 +25,17 @@ void add_eval(CLI::App& app);
 
 void add_double_take(CLI::App& app);
 void add_two_person(CLI::App& app);
+void add_control(CLI::App& app);  // also `trajectory`
 
 // Where the built-in prior and the evaluator's classifier are shipped, in the source tree.
 std::string default_model_path();
 std::string default_evaluator_path();
 // The built-in ComMDM blocks: data/models/commdm_<mode>.h5, mode text or prefix.
 std::string default_commdm_path(const std::string& mode);
+// The shipped joint-control fine-tunes: data/models/control_<mask>.h5.
+std::string default_control_path(const std::string& mask);
+// A --model value of the control commands: a checkpoint path, or a shipped model's mask name.
+std::string control_model_path(const std::string& model);
 
 // Loads a prior in eval mode; a missing file gets an error that says so (and, for the default path,
 // that the checkout lacks the built-in prior).

@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   pm::cli::add_edit(app);
   pm::cli::add_double_take(app);
   pm::cli::add_two_person(app);
+  pm::cli::add_control(app);
   pm::cli::add_eval(app);
   app.require_subcommand(0, 1);
   try {

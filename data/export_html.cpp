@@ -187,6 +187,8 @@ constexpr const char* kPageScript = R"PMHTML(</script>
 
   // --- camera: orbit around the persons' mean root, shared by all cells ---
   const cam = { yaw: 0.6, pitch: 0.32, dist: 4.2 };
+  const yawHash = /yaw=(-?[\d.]+)/.exec(location.hash);  // e.g. #yaw=3.1 looks from behind
+  if (yawHash) cam.yaw = parseFloat(yawHash[1]);
   if (P > 1) cam.dist = 5.5;
   const FOCAL = 0.5 / Math.tan(20 * Math.PI / 180);  // 40 degree vertical field of view
   function view(target, w, h) {

@@ -26,12 +26,6 @@ std::string valid_list() {
   return s;
 }
 
-int joint_index(std::string_view name) {
-  for (int j = 0; j < kJoints; ++j)
-    if (kJointNames[j] == name) return j;
-  return -1;
-}
-
 // HML_LOWER_BODY_MASK as a boolean row.
 std::array<bool, kFeatures> lower_body_row() {
   std::array<bool, kFeatures> row{};
@@ -125,6 +119,18 @@ Tensor inpainting_mask(const std::vector<std::string>& names, int64_t frames, co
     }
   }
   return mask;
+}
+
+Tensor inpainting_mask_batch(const std::vector<std::string>& names, const std::vector<int64_t>& lengths, int64_t frames,
+                             MaskOptions opt) {
+  const int64_t B = static_cast<int64_t>(lengths.size()), n = frames * kFeatures;
+  Tensor out = Tensor::empty(Shape{B, frames, kFeatures});
+  for (int64_t b = 0; b < B; ++b) {
+    opt.length = lengths[b];
+    const Tensor row = inpainting_mask(names, frames, opt);
+    std::copy(row.data(), row.data() + n, out.data() + b * n);
+  }
+  return out;
 }
 
 std::vector<std::string> parse_mask_names(std::string_view list) {

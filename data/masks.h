@@ -36,6 +36,11 @@ std::vector<int> joint_feature_indices(std::string_view joint_name);
 // gives all zeros.
 Tensor inpainting_mask(const std::vector<std::string>& names, int64_t frames, const MaskOptions& opt = {});
 
+// (B, T, 263): row b is inpainting_mask(names, frames) with opt.length = lengths[b] (B = lengths'
+// size), for batches of motions of different lengths.
+Tensor inpainting_mask_batch(const std::vector<std::string>& names, const std::vector<int64_t>& lengths, int64_t frames,
+                             MaskOptions opt = {});
+
 // Splits "left_wrist, root_horizontal" at commas, trimming spaces; each name must be valid.
 std::vector<std::string> parse_mask_names(std::string_view comma_separated);
 

@@ -24,12 +24,6 @@ bool all_finite(const Tensor& t) {
   return true;
 }
 
-int joint_index(const std::string& name) {
-  for (int j = 0; j < kJoints; ++j)
-    if (kJointNames[j] == name) return j;
-  return -1;
-}
-
 }  // namespace
 
 int64_t MotionFile::length(int64_t s) const {

@@ -25,6 +25,13 @@ constexpr std::array<std::string_view, kJoints> kJointNames = {
     "neck",       "left_collar", "right_collar",  "head",           "left_shoulder", "right_shoulder",
     "left_elbow", "right_elbow", "left_wrist",    "right_wrist"};
 
+// The index of a joint by name, or -1 for a name that is no joint.
+constexpr int joint_index(std::string_view name) {
+  for (int j = 0; j < kJoints; ++j)
+    if (kJointNames[static_cast<size_t>(j)] == name) return j;
+  return -1;
+}
+
 constexpr std::array<int, kJoints> kParents = {-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19};
 
 // t2m_raw_offsets: unit directions from each joint's parent, in the rest pose.

@@ -22,6 +22,10 @@ DiffusionConfig model_diffusion(const nn::Mdm& model, int64_t steps) {
   return dc;
 }
 
+DiffusionConfig training_diffusion(const nn::Mdm& model) {
+  return model_diffusion(model, model.config.extra.value("diffusion_steps", int64_t{1000}));
+}
+
 std::pair<Tensor, Tensor> model_normalization(const nn::Mdm& model) {
   const auto& n = model.config.extra.value("normalization", nlohmann::json());
   PM_CHECK(n.is_object() && n.contains("mean") && n.contains("std"),

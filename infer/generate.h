@@ -29,6 +29,9 @@ struct GenerateOptions {
 // (the built-in prior ships with 100) and, without one, the full process (as the original samples).
 DiffusionConfig model_diffusion(const nn::Mdm& model, int64_t steps);
 
+// The full process a model was trained with (no respacing): what training draws timesteps from.
+DiffusionConfig training_diffusion(const nn::Mdm& model);
+
 // The model's normalisation (config "normalization": {"mean": [F], "std": [F]}).
 std::pair<Tensor, Tensor> model_normalization(const nn::Mdm& model);
 

@@ -32,6 +32,18 @@ class NoGradGuard {
   bool prev_;
 };
 
+// Records again inside a NoGradGuard (a sampler's guidance step that needs one gradient).
+class EnableGradGuard {
+ public:
+  EnableGradGuard();
+  ~EnableGradGuard();
+  EnableGradGuard(const EnableGradGuard&) = delete;
+  EnableGradGuard& operator=(const EnableGradGuard&) = delete;
+
+ private:
+  bool prev_;
+};
+
 // Gradients an op's backward hands back, one slot per recorded input.
 class Grads {
  public:

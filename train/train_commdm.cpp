@@ -119,11 +119,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
                           {{"sequences", ds.num_sequences()}});
   }
   const nn::MdmConfig& mc = model->config;
-  infer::DiffusionConfig dc;
-  dc.steps = mc.extra.value("diffusion_steps", int64_t{1000});
-  dc.schedule = mc.extra.value("noise_schedule", std::string("cosine"));
-  dc.sigma_small = mc.extra.value("sigma_small", true);
-  const infer::GaussianDiffusion diffusion(dc);
+  const infer::GaussianDiffusion diffusion(infer::training_diffusion(*model));
   const bool builtin_text = model->has_builtin_text_encoder();
   PM_CHECK(opt.mode == "prefix" || builtin_text,
            "train commdm: text mode needs the prior's built-in text encoder (CLIP models come in step 9)");

@@ -9,6 +9,9 @@
 #include <sstream>
 
 #include "data/humanml_dataset.h"
+#include "data/masks.h"
+#include "infer/generate.h"
+#include "nn/commdm.h"
 #include "nn/optim.h"
 #include "tensor/ops.h"
 #include "train/train_loop.h"
@@ -55,27 +58,52 @@ Tensor masked_l2(const Tensor& pred, const Tensor& target, const Tensor& mask) {
 }
 
 TrainResult train_prior(const PriorTrainOptions& opt) {
-  PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, "train prior: batch, steps and save_every must be positive");
-  PM_CHECK(!opt.out.empty(), "train prior: an output checkpoint path is required");
+  const bool finetune = !opt.init_from.empty();
+  const char* what = finetune ? "train control" : "train prior";
+  PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, what, ": batch, steps and save_every must be positive");
+  PM_CHECK(!opt.out.empty(), what, ": an output checkpoint path is required");
+  PM_CHECK(opt.masks.empty() || finetune, what, ": inpainting masks are for fine-tuning a prior (train control --prior)");
+  for (const auto& name : opt.masks) data::mask_feature_indices(name);  // throws, listing the valid names
   data::HumanMLDataset ds(opt.data, opt.split);
-  PM_CHECK(ds.size() >= opt.batch, "train prior: ", opt.data, " has ", ds.size(), " training items, fewer than one batch of ",
+  PM_CHECK(ds.size() >= opt.batch, what, ": ", opt.data, " has ", ds.size(), " training items, fewer than one batch of ",
            opt.batch);
-  infer::GaussianDiffusion diffusion(opt.diffusion);
-  PM_CHECK(opt.diffusion.respacing.empty(), "train prior: train on the full process (respacing is for sampling)");
+  PM_CHECK(opt.diffusion.respacing.empty(), what, ": train on the full process (respacing is for sampling)");
 
   std::unique_ptr<nn::Mdm> model;
   nn::Checkpoint resumed;
   int64_t step = 0;
   std::vector<std::pair<int64_t, double>> log_rows;
-  const nlohmann::json settings = {{"batch", opt.batch},           {"lr", opt.lr},
-                                   {"seed", opt.seed},             {"weight_decay", opt.weight_decay},
-                                   {"grad_clip", opt.grad_clip}, {"split", opt.split}};
+  nlohmann::json settings = {{"batch", opt.batch},           {"lr", opt.lr},
+                             {"seed", opt.seed},             {"weight_decay", opt.weight_decay},
+                             {"grad_clip", opt.grad_clip}, {"split", opt.split}};
+  if (finetune) settings["prior"] = opt.init_from, settings["mask"] = opt.masks;  // named as the flags
   if (opt.resume) {
     model = nn::load_mdm(opt.out, &resumed);
-    ResumePoint at = resume_point("train prior", opt.out, resumed);
+    ResumePoint at = resume_point(what, opt.out, resumed);
     step = at.step;
     log_rows = std::move(at.log_rows);
-    check_resume_settings("train prior", opt.out, model->config.extra.value("train", nlohmann::json()), settings);
+    nlohmann::json stored = model->config.extra.value("train", nlohmann::json::object());
+    // A fine-tune's record always names its masks: resuming it as a plain prior (or the reverse) is refused.
+    if (finetune || model->config.extra.contains("inpainting_mask"))
+      stored["mask"] = model->config.extra.value("inpainting_mask", std::vector<std::string>{});
+    nlohmann::json now = settings;
+    now["mask"] = opt.masks;
+    check_resume_settings(what, opt.out, stored, now);
+  } else if (finetune) {
+    const nn::Checkpoint prior = nn::load_checkpoint(opt.init_from);
+    model = nn::mdm_from_checkpoint(prior, opt.init_from);
+    PM_CHECK(model->has_builtin_text_encoder(), what, ": ", opt.init_from,
+             " uses CLIP text embeddings; fine-tuning needs a prior with the built-in text encoder (CLIP comes in step 9)");
+    nlohmann::json& extra = model->config.extra;
+    // A converted prior carries no normalisation: the corpus's statistics are used and recorded.
+    if (!extra.contains("normalization"))
+      extra["normalization"] = {{"mean", ds.mean().to_vector()}, {"std", ds.std_dev().to_vector()}};
+    extra["finetuned_from"] = {{"path", opt.init_from},
+                               {"step", prior.step},
+                               {"fingerprint", nn::prior_fingerprint(prior.state_dict)},
+                               {"train", extra.value("train", nlohmann::json())}};
+    extra["inpainting_mask"] = opt.masks;
+    extra["filter_noise"] = true;
   } else {
     nn::MdmConfig c = opt.model;
     if (c.text_encoder.is_null()) {
@@ -96,8 +124,12 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     Generator init(opt.seed ^ 0x9E3779B97F4A7C15ull);
     model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
   }
+  PM_CHECK(model->config.input_feats() == ds.mean().numel(), what, ": the model has ", model->config.input_feats(),
+           " features, the corpus ", ds.mean().numel());
   model->config.extra["train"] = settings;
   model->config.extra["train"]["data"] = opt.data;
+  // The process the model was made with (a fine-tune keeps its prior's).
+  const infer::GaussianDiffusion diffusion(infer::training_diffusion(*model));
   nn::FlatParameters flat = nn::flatten_parameters(*model);
   nn::AdamWOptions ao;
   ao.lr = opt.lr;
@@ -127,7 +159,10 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
       next = std::async(std::launch::async, make_batch, std::cref(ds), std::cref(opt), step + 1, diffusion.num_steps());
     dropout_rng = stream(opt.seed, step, kDropout);
     flat.zero_grad();
-    Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise);
+    // Fine-tuning: the control features stay clean in x_t (√ᾱ_t·x0); the loss still covers all.
+    const Tensor keep = opt.masks.empty() ? Tensor()
+                                          : data::inpainting_mask_batch(opt.masks, b.batch.lengths, b.batch.motion.size(1));
+    Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise, keep);
     Tensor text = model->encode_text(b.batch.texts);
     Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text);
     Tensor loss = masked_l2(x0_hat, b.batch.motion, b.batch.mask);
@@ -136,9 +171,15 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     adam.step();
     ++step;
     result = {step, loss.item()};
-    finish_step("train prior", step, result.loss, opt.steps, opt.save_every, pending, opt.progress, save);
+    finish_step(what, step, result.loss, opt.steps, opt.save_every, pending, opt.progress, save);
   }
   return result;
+}
+
+TrainResult train_control(const PriorTrainOptions& opt) {
+  PM_CHECK(!opt.init_from.empty(), "train control: a prior to fine-tune is required (--prior)");
+  PM_CHECK(!opt.masks.empty(), "train control: at least one control mask is required (--mask, e.g. left_wrist)");
+  return train_prior(opt);
 }
 
 }  // namespace pm::train

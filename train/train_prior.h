@@ -1,5 +1,7 @@
 // Training the MDM prior (spec §2.2–2.3): masked x0-MSE on normalised features, AdamW, uniform
-// timesteps, condition dropout; with the built-in text encoder trained jointly. Checkpoints are
+// timesteps, condition dropout; with the built-in text encoder trained jointly. The same loop
+// fine-tunes a prior for joint control (spec §6.2): start from its weights, keep the masked
+// features of x_t clean (noise-filtered inpainting), and take the loss over all features. Checkpoints are
 // written atomically every save_every steps and at the end, and a run resumes exactly: every
 // random draw of step k (batch order, crops, captions, timesteps, noise, dropout) comes from
 // counters derived from (seed, k) alone, so k steps + resume + n steps = k + n straight steps.
@@ -7,6 +9,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "infer/diffusion.h"
 #include "nn/mdm.h"
@@ -19,6 +22,13 @@ struct PriorTrainOptions {
   std::string split = "train";
   std::string out;      // the checkpoint to write (atomically); the loss log goes to out + ".loss.csv"
   bool resume = false;  // continue from `out` (its weights, optimizer state and step)
+  // Fine-tuning (a fresh run): start from this prior checkpoint's weights, config, text encoder,
+  // normalisation and diffusion process; `model` and `diffusion` are then ignored. The optimizer
+  // starts fresh and the step counter at 0, so `steps` counts fine-tuning steps.
+  std::string init_from;
+  // Inpainting mask names (data/masks.h): these features of x_t are √ᾱ_t·x0, never noised, in
+  // every training step (InpaintingGaussianDiffusion). Stored in the config as "inpainting_mask".
+  std::vector<std::string> masks;
   nn::MdmConfig model;  // a fresh run fills model.text_encoder with the corpus vocabulary
   infer::DiffusionConfig diffusion;
   int64_t batch = 64;
@@ -35,6 +45,9 @@ struct TrainResult {
 };
 
 TrainResult train_prior(const PriorTrainOptions& opt);
+
+// `priormdm train control`: train_prior with init_from and at least one mask required.
+TrainResult train_control(const PriorTrainOptions& opt);
 
 // The per-sample masked L2 of the original (masked_l2): Σ(x̂0 − x0)²·mask / (Σmask · F) for each
 // row, then the batch mean. pred, target (B, T, F); mask (B, T), 1 on valid frames.

@@ -253,6 +253,24 @@ Tensor log(const Tensor& x) {
   return out;
 }
 
+Tensor sin(const Tensor& x) {
+  Tensor out = map_unary(x, [](const float* px, float* py, int64_t n) {
+    for (int64_t i = 0; i < n; ++i) py[i] = std::sin(px[i]);
+  });
+  if (needs_record(x))
+    record(out, {&x}, "sin", [sx = x.detach()](const Tensor& d, Grads& g) { g.set(0, mul(d, cos(sx))); });
+  return out;
+}
+
+Tensor cos(const Tensor& x) {
+  Tensor out = map_unary(x, [](const float* px, float* py, int64_t n) {
+    for (int64_t i = 0; i < n; ++i) py[i] = std::cos(px[i]);
+  });
+  if (needs_record(x))
+    record(out, {&x}, "cos", [sx = x.detach()](const Tensor& d, Grads& g) { g.set(0, neg(mul(d, sin(sx)))); });
+  return out;
+}
+
 Tensor sqrt(const Tensor& x) {
   Tensor out = unary_forward(kernels::Unary::sqrt, x);
   if (needs_record(x))  // d sqrt(x) = 0.5 / sqrt(x)

@@ -22,6 +22,8 @@ Tensor log(const Tensor& x);
 Tensor sqrt(const Tensor& x);
 Tensor rsqrt(const Tensor& x);
 Tensor pow(const Tensor& x, float exponent);
+Tensor sin(const Tensor& x);  // scalar loops: for small geometric graphs (joint recovery), not hot paths
+Tensor cos(const Tensor& x);
 Tensor tanh(const Tensor& x);
 Tensor sigmoid(const Tensor& x);
 Tensor silu(const Tensor& x);        // x * sigmoid(x)

@@ -142,6 +142,8 @@ TEST(ElementwiseGrad, UnaryOpsOverTails) {
       {"rsqrt", [](const Tensor& x) { return rsqrt(x); }, 0.5f, 3},
       {"pow3", [](const Tensor& x) { return pow(x, 3.0f); }, -2, 2},
       {"pow1.5", [](const Tensor& x) { return pow(x, 1.5f); }, 0.5f, 2},
+      {"sin", [](const Tensor& x) { return sin(x); }, -4, 4},
+      {"cos", [](const Tensor& x) { return cos(x); }, -4, 4},
       {"tanh", [](const Tensor& x) { return tanh(x); }, -3, 3},
       {"sigmoid", [](const Tensor& x) { return sigmoid(x); }, -4, 4},
       {"silu", [](const Tensor& x) { return silu(x); }, -4, 4},

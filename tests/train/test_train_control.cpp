@@ -1,0 +1,166 @@
+// Fine-tuning for joint control (train control): the run starts from the prior's weights, records
+// its masks, prior and fingerprint, resumes exactly, refuses other settings on resume, and bad
+// input fails clearly. And `eval control` end to end on a tiny corpus, evaluator and fine-tune.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "data/synth/corpus.h"
+#include "nn/commdm.h"
+#include "nn/mdm.h"
+#include "support/expect.h"
+#include "support/temp_dir.h"
+#include "support/tiny_corpus.h"
+#include "train/eval_control.h"
+#include "train/train_classifier.h"
+#include "train/train_prior.h"
+
+namespace pm {
+namespace {
+
+class TrainControl : public testing::TempDirTest {
+ protected:
+  void SetUp() override {
+    testing::write_tiny_corpus(path("data"), 12);
+    train::PriorTrainOptions p = base("prior.h5", 4);
+    p.model.latent_dim = 32, p.model.layers = 2, p.model.heads = 2, p.model.ff_size = 48, p.model.clip_dim = 16;
+    train::train_prior(p);
+  }
+  train::PriorTrainOptions base(const std::string& name, int64_t steps) const {
+    train::PriorTrainOptions o;
+    o.data = path("data");
+    o.out = path(name);
+    o.batch = 4, o.steps = steps, o.save_every = 3, o.lr = 1e-3, o.seed = 5;
+    return o;
+  }
+  train::PriorTrainOptions finetune(const std::string& name, int64_t steps) const {
+    train::PriorTrainOptions o = base(name, steps);
+    o.init_from = path("prior.h5");
+    o.masks = {"left_wrist"};
+    return o;
+  }
+};
+
+TEST_F(TrainControl, StartsFromThePriorAndRecordsWhatItControls) {
+  train::PriorTrainOptions o = finetune("ft.h5", 1);
+  o.lr = 1e-9;  // one step this small leaves every weight within 1e-8 of the prior's
+  train::train_control(o);
+  nn::Checkpoint prior = nn::load_checkpoint(path("prior.h5")), ft = nn::load_checkpoint(o.out);
+  ASSERT_EQ(prior.state_dict.size(), ft.state_dict.size());
+  for (size_t i = 0; i < prior.state_dict.size(); ++i) {
+    const auto a = prior.state_dict[i].second.to_vector(), b = ft.state_dict[i].second.to_vector();
+    ASSERT_EQ(a.size(), b.size()) << prior.state_dict[i].first;
+    for (size_t k = 0; k < a.size(); ++k) ASSERT_NEAR(a[k], b[k], 1e-6) << prior.state_dict[i].first;
+  }
+  EXPECT_EQ(ft.step, 1);  // the fine-tune counts its own steps
+  EXPECT_EQ(ft.config["inpainting_mask"], nlohmann::json::array({"left_wrist"}));
+  EXPECT_EQ(ft.config["filter_noise"], true);
+  EXPECT_EQ(ft.config["finetuned_from"]["path"], path("prior.h5"));
+  EXPECT_EQ(ft.config["finetuned_from"]["step"], 4);
+  EXPECT_EQ(ft.config["finetuned_from"]["fingerprint"], nn::prior_fingerprint(prior.state_dict));
+  EXPECT_EQ(ft.config["normalization"], prior.config["normalization"]);
+  EXPECT_EQ(ft.config["text_encoder"], prior.config["text_encoder"]);
+}
+
+TEST_F(TrainControl, TheMaskChangesTraining) {
+  // The same seed with and without the control features kept clean gives other weights.
+  train::PriorTrainOptions a = finetune("a.h5", 2), b = finetune("b.h5", 2);
+  b.masks = {"root_horizontal"};
+  train::train_control(a);
+  train::train_control(b);
+  EXPECT_NE(nn::load_checkpoint(a.out).state_dict[0].second.to_vector(),
+            nn::load_checkpoint(b.out).state_dict[0].second.to_vector());
+}
+
+TEST_F(TrainControl, ResumeIsExactAndRefusesOtherMasks) {
+  train::PriorTrainOptions straight = finetune("s.h5", 6);
+  train::train_control(straight);
+  train::PriorTrainOptions half = finetune("r.h5", 3);
+  train::train_control(half);
+  half.steps = 6, half.resume = true;
+  train::PriorTrainOptions other = half;
+  other.masks = {"right_wrist"};
+  testing::expect_error([&] { train::train_control(other); }, {"--mask: the run used [\"left_wrist\"]"});
+  train::PriorTrainOptions plain = half;
+  plain.init_from.clear(), plain.masks.clear();
+  testing::expect_error([&] { train::train_prior(plain); }, {"--mask"});
+  train::train_control(half);
+  const nn::Checkpoint a = nn::load_checkpoint(straight.out), b = nn::load_checkpoint(half.out);
+  EXPECT_EQ(b.step, 6);
+  for (size_t i = 0; i < a.state_dict.size(); ++i)
+    EXPECT_EQ(a.state_dict[i].second.to_vector(), b.state_dict[i].second.to_vector()) << a.state_dict[i].first;
+}
+
+TEST_F(TrainControl, BadInputFailsClearly) {
+  using testing::expect_error;
+  train::PriorTrainOptions o = finetune("x.h5", 2);
+  o.masks.clear();
+  expect_error([&] { train::train_control(o); }, {"at least one control mask"});
+  o = finetune("x.h5", 2);
+  o.init_from.clear();
+  expect_error([&] { train::train_control(o); }, {"a prior to fine-tune is required"});
+  o = finetune("x.h5", 2);
+  o.masks = {"left_wirst"};
+  expect_error([&] { train::train_control(o); }, {"unknown name 'left_wirst'", "left_wrist"});
+  o = finetune("x.h5", 2);
+  o.init_from = path("missing.h5");
+  expect_error([&] { train::train_control(o); }, {"missing.h5"});
+  train::PriorTrainOptions p = base("y.h5", 2);
+  p.masks = {"left_wrist"};
+  expect_error([&] { train::train_prior(p); }, {"masks are for fine-tuning"});
+}
+
+// eval control on a small procedural corpus: rows for every method and density, root control is
+// exact on dense frames, keyframes are the controlled positions, and the gates compare what they say.
+TEST(EvalControl, RowsGatesAndExactDenseRoot) {
+  testing::TempDir dir;
+  data::synth::SynthOptions so;
+  so.out = dir.file("corpus");
+  so.clips = 220;
+  data::synth::synthesize_corpus(so);
+  train::ClassifierTrainOptions c;
+  c.data = so.out, c.out = dir.file("clf.h5");
+  c.model.width = 32, c.model.layers = 1, c.model.heads = 2, c.model.ff = 48;
+  c.batch = 24, c.steps = 10;
+  train::train_classifier(c);
+  train::PriorTrainOptions p;
+  p.data = so.out, p.out = dir.file("prior.h5");
+  p.model.latent_dim = 32, p.model.layers = 1, p.model.heads = 2, p.model.ff_size = 48, p.model.clip_dim = 16;
+  p.batch = 8, p.steps = 2;
+  train::train_prior(p);
+  train::PriorTrainOptions f = p;
+  f.model = {};
+  f.init_from = p.out, f.out = dir.file("root.h5"), f.masks = {"root_horizontal"};
+  train::train_control(f);
+  f.out = dir.file("wrist.h5"), f.masks = {"left_wrist"};
+  train::train_control(f);
+  auto prior = nn::load_mdm(p.out), root = nn::load_mdm(dir.file("root.h5")), wrist = nn::load_mdm(dir.file("wrist.h5"));
+  prior->eval(), root->eval(), wrist->eval();
+  const train::Evaluator ev(c.out);
+  train::ControlEvalOptions o;
+  o.data = so.out, o.motions = 4, o.densities = {0, 2}, o.steps = 3, o.guidance_steps = 2;
+  const train::ControlEvalResult r =
+      train::evaluate_control(*prior, {{"root", root.get()}, {"wrist", wrist.get()}}, {{0, 1}}, ev, o);
+  // (inpaint, finetuned, guided) × 2 singles + 1 blend, per density.
+  ASSERT_EQ(r.rows.size(), 14u);
+  for (const auto& row : r.rows) {
+    EXPECT_TRUE(std::isfinite(row.scores.avg_err)) << row.method;
+    EXPECT_GE(row.scores.traj_err_50, row.scores.loc_err_50 > 0 ? 1e-9 : 0.0);
+    EXPECT_LE(row.scores.traj_err_50, row.scores.traj_err_20);
+    if (row.density == 0 && row.masks == std::vector<std::string>{"root_horizontal"})
+      EXPECT_LT(row.scores.avg_err, 1e-4) << row.method << ": dense root velocities give the path exactly (xz)";
+  }
+  // Gates: each single against inpainting, and the blend's two joints against their singles.
+  ASSERT_EQ(r.gates.size(), 4u);
+  EXPECT_EQ(r.gates[0].name, "finetuned_beats_inpainting_root_horizontal");
+  EXPECT_EQ(r.gates[2].name, "blend_root_horizontal+left_wrist_pelvis");
+  EXPECT_EQ(r.gates[3].name, "blend_root_horizontal+left_wrist_left_wrist");
+  EXPECT_NE(r.table().find("finetuned+guidance"), std::string::npos);
+  EXPECT_EQ(r.to_json()["rows"].size(), 14u);
+  using testing::expect_error;
+  expect_error([&] { train::evaluate_control(*prior, {{"prior", prior.get()}}, {}, ev, o); }, {"not fine-tuned for control"});
+  expect_error([&] { train::evaluate_control(*prior, {{"root", root.get()}}, {{0}}, ev, o); }, {"at least two models"});
+}
+
+}  // namespace
+}  // namespace pm
