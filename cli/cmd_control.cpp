@@ -51,7 +51,11 @@ infer::ControlSignal csv_signal(const std::vector<std::string>& files, const std
       PM_CHECK(!root.defined(), "control: two root paths given");
       root = data::read_trajectory_csv(files[i], true, max_frames);
     } else {
-      data::joint_feature_indices(joints[i]);  // an unknown joint name fails here, listing the valid ones
+      if (data::joint_index(joints[i]) <= 0) {
+        std::string valid;
+        for (size_t j = 1; j < data::kJointNames.size(); ++j) valid += (j > 1 ? ", " : "") + std::string(data::kJointNames[j]);
+        throw Error("control: --joint " + joints[i] + " is no joint; expected root (the path) or one of " + valid);
+      }
       tracks.emplace_back(joints[i], data::read_trajectory_csv(files[i], false, max_frames));
     }
   }

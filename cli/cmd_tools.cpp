@@ -82,6 +82,7 @@ void add_pack(CLI::App& app) {
     std::string in, out, prior_file;
     int64_t sampling_steps = -1;
     int deflate = 6;
+    bool drop_pe = false;
   };
   auto o = std::make_shared<Opts>();
   auto* cmd = app.add_subcommand("pack", "Make a training checkpoint shippable: weights and config only (no optimizer "
@@ -95,8 +96,12 @@ void add_pack(CLI::App& app) {
   cmd->add_option("--prior-file", o->prior_file, "ComMDM only: store the block alone, naming this prior checkpoint "
                                                  "(which must hold exactly the ComMDM's prior weights)")
       ->check(CLI::ExistingFile);
+  cmd->add_flag("--drop-pe", o->drop_pe, "Priors: leave out the positional-encoding tables that loading rebuilds bit for "
+                                         "bit (2 × 5000 × D floats)");
   cmd->callback([o] {
     nn::Checkpoint ck = nn::load_checkpoint(o->in);
+    if (o->drop_pe && nn::drop_regenerable_tables(ck) == 0)
+      std::fprintf(stderr, "pack: %s holds no table that loading rebuilds exactly; nothing dropped\n", o->in.c_str());
     const std::filesystem::path out_dir = std::filesystem::absolute(o->out).parent_path();
     if (!o->prior_file.empty()) {
       ck = nn::block_only_checkpoint(ck, o->prior_file, out_dir.string());

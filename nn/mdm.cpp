@@ -174,16 +174,6 @@ Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text,
 }
 
 namespace {
-void check_pe_table(const Tensor& stored, const std::string& key, const std::string& path);
-}  // namespace
-
-void check_pe_tables(const NamedTensors& state, const std::string& path) {
-  for (const auto& [key, t] : state)
-    for (const auto& pe_key : Mdm::regenerable_keys())
-      if (key == pe_key) check_pe_table(t, key, path);
-}
-
-namespace {
 void check_pe_table(const Tensor& stored, const std::string& key, const std::string& path) {
   const Tensor want = PositionalEncoding::make_table(stored.size(0), stored.size(2));
   double worst = 0.0;
@@ -196,6 +186,28 @@ void check_pe_table(const Tensor& stored, const std::string& key, const std::str
            at / stored.size(2), ", channel ", at % stored.size(2), "; expected at most 1e-3)");
 }
 }  // namespace
+
+void check_pe_tables(const NamedTensors& state, const std::string& path) {
+  for (const auto& [key, t] : state)
+    for (const auto& pe_key : Mdm::regenerable_keys())
+      if (key == pe_key) check_pe_table(t, key, path);
+}
+
+int64_t drop_regenerable_tables(Checkpoint& ck) {
+  Generator init(0);
+  const Mdm fresh(MdmConfig::from_json(ck.config), init);  // its tables are what a load of a file without them keeps
+  const NamedTensors buffers = fresh.state_dict();
+  int64_t dropped = 0;
+  for (const auto& key : Mdm::regenerable_keys()) {
+    const auto made = std::find_if(buffers.begin(), buffers.end(), [&](const auto& kv) { return kv.first == key; });
+    const auto stored = std::find_if(ck.state_dict.begin(), ck.state_dict.end(), [&](const auto& kv) { return kv.first == key; });
+    if (made == buffers.end() || stored == ck.state_dict.end()) continue;
+    if (made->second.shape() != stored->second.shape() || made->second.to_vector() != stored->second.to_vector()) continue;
+    ck.state_dict.erase(stored);
+    ++dropped;
+  }
+  return dropped;
+}
 
 std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string& path) {
   PM_CHECK(!(ck.config.is_object() && ck.config.contains("multi_backbone_split")), path,

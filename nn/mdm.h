@@ -96,6 +96,10 @@ std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out = nu
 std::unique_ptr<Mdm> mdm_from_checkpoint(const Checkpoint& ck, const std::string& path);
 // Throws unless every positional-encoding table in `state` is MDM's sinusoidal table (within 1e-3).
 void check_pe_tables(const NamedTensors& state, const std::string& path);
+// Removes from `ck` the positional-encoding tables that a load would rebuild bit for bit (those
+// equal to a fresh model's), so a shipped file need not carry 2 × 5000 × D floats. Returns how many.
+int64_t drop_regenerable_tables(Checkpoint& ck);
+
 // Writes the model's state dict and config (plus any extra config keys, optimizer state, step).
 void save_mdm(const std::string& path, const Mdm& m, const NamedTensors& optimizer = {}, int64_t step = -1);
 
