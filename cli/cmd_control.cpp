@@ -1,6 +1,7 @@
 // `priormdm control`: joint control with one fine-tuned model or a DiffusionBlending of several,
 // from the controlled features of a motion file or from trajectory CSVs; `priormdm trajectory`:
 // writes the demo's trajectories (the root's path and the left wrist writing "hello").
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -41,7 +42,7 @@ bool ends_with(const std::string& s, const std::string& suffix) {
 
 // The signal from trajectory CSVs, paired in order with their --joint names.
 infer::ControlSignal csv_signal(const std::vector<std::string>& files, const std::vector<std::string>& joints,
-                                int64_t max_frames) {
+                                const std::vector<std::string>& controlled, int64_t max_frames) {
   PM_CHECK(files.size() == joints.size(), "control: ", files.size(), " trajectory CSVs but ", joints.size(),
            " --joint names; give one --joint per CSV, in the same order (root for the root path)");
   Tensor root;
@@ -60,6 +61,15 @@ infer::ControlSignal csv_signal(const std::vector<std::string>& files, const std
     }
   }
   const data::TrajectoryFeatures tf = data::trajectory_features(root, tracks);
+  // Every controlled mask needs its trajectory, and every trajectory a model (or --mask) that uses it.
+  for (const auto& m : controlled)
+    PM_CHECK(std::find(tf.masks.begin(), tf.masks.end(), m) != tf.masks.end(), "control: the models control ", m,
+             m == "root_horizontal" ? "; give its path with --control FILE.csv --joint root"
+             : m == "root"          ? " (height and velocities too), which a path cannot give; use a motion file"
+                                    : "; give its trajectory with --control FILE.csv --joint " + m);
+  for (const auto& m : tf.masks)
+    PM_CHECK(std::find(controlled.begin(), controlled.end(), m) != controlled.end(), "control: a CSV gives ", m,
+             ", which no --model controls; add a model for it, or --mask to list what to control");
   infer::ControlSignal s;
   s.features = tf.features.reshape(Shape{1, tf.features.size(0), tf.features.size(1)});
   s.placement = tf.placement;
@@ -120,7 +130,12 @@ void add_control(CLI::App& app) {
     infer::ControlSignal signal;
     if (csvs > 0) {
       PM_CHECK(csvs == o->controls.size(), "control: give either one motion file or trajectory CSVs, not both");
-      signal = csv_signal(o->controls, o->joints, max_frames);
+      std::vector<std::string> controlled = o->masks;
+      if (controlled.empty())
+        for (const nn::Mdm* m : models)
+          for (const auto& name : infer::model_masks(*m))
+            if (std::find(controlled.begin(), controlled.end(), name) == controlled.end()) controlled.push_back(name);
+      signal = csv_signal(o->controls, o->joints, controlled, max_frames);
     } else {
       PM_CHECK(o->controls.size() == 1, "control: expected one motion file, got ", o->controls.size());
       PM_CHECK(o->joints.empty(), "control: --joint names the joints of CSVs; a motion file's joints come from the masks");

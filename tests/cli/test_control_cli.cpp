@@ -86,6 +86,18 @@ TEST_F(ControlCli, FineTuneBlendAlongTrajectoriesAndFromAMotion) {
             0);
   EXPECT_NE(out.find("--joint left_wirst is no joint; expected root (the path) or one of left_hip"), std::string::npos)
       << out;
+  EXPECT_NE(run("control --model " + path("root.h5") + " --model " + path("wrist.h5") + " --control " +
+                path("hello/root.csv") + " --joint root --out " + path("x.h5"),
+                out),
+            0);
+  EXPECT_NE(out.find("the models control left_wrist; give its trajectory with --control FILE.csv --joint left_wrist"),
+            std::string::npos)
+      << out;
+  EXPECT_NE(run("control --model " + path("root.h5") + " --control " + path("hello/root.csv") + " --joint root --control " +
+                path("hello/left_wrist.csv") + " --joint left_wrist --out " + path("x.h5"),
+                out),
+            0);
+  EXPECT_NE(out.find("a CSV gives left_wrist, which no --model controls"), std::string::npos) << out;
   EXPECT_NE(run("control --model no_such_mask --control " + path("g.h5") + " --out " + path("x.h5"), out), 0);
   EXPECT_NE(out.find("no shipped control model"), std::string::npos) << out;
   EXPECT_NE(run("control --model " + path("wrist.h5") + " --model " + path("root.h5") + " --weights 1 --control " +
