@@ -157,21 +157,30 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
   return out;
 }
 
+namespace {
+// Splits "<prefix><k>.<name>" into k and ".<name>"; false when key does not start with prefix.
+// Throws for a key that starts with it but has no layer number.
+bool layer_key(const std::string& key, const std::string& prefix, int64_t& k, std::string& tail) {
+  if (key.rfind(prefix, 0) != 0) return false;
+  const std::string rest = key.substr(prefix.size());
+  const size_t dot = rest.find('.');
+  PM_CHECK(dot != std::string::npos && dot > 0 && rest.find_first_not_of("0123456789") == dot, "ComMDM: unexpected key ",
+           key, " (expected ", prefix, "<k>.<name>)");
+  k = std::stoll(rest.substr(0, dot));
+  tail = rest.substr(dot);
+  return true;
+}
+}  // namespace
+
 NamedTensors split_prior_state(const NamedTensors& prior, int64_t split) {
-  const std::string from = "seqTransEncoder.layers.";
   NamedTensors out;
   for (const auto& [key, t] : prior) {
-    if (key.rfind(from, 0) != 0) {
+    int64_t k = 0;
+    std::string tail;
+    if (!layer_key(key, "seqTransEncoder.layers.", k, tail)) {
       out.emplace_back(key, t);
       continue;
     }
-    const std::string rest = key.substr(from.size());
-    const size_t dot = rest.find('.');
-    PM_CHECK(dot != std::string::npos && dot > 0, "ComMDM: unexpected prior key ", key);
-    PM_CHECK(rest.find_first_not_of("0123456789") == dot, "ComMDM: unexpected prior key ", key,
-             " (expected seqTransEncoder.layers.<k>.<name>)");
-    const int64_t k = std::stoll(rest.substr(0, dot));
-    const std::string tail = rest.substr(dot);
     out.emplace_back(k < split ? "seqTransEncoder_start.layers." + std::to_string(k) + tail
                                : "seqTransEncoder_end.layers." + std::to_string(k - split) + tail,
                      t);
@@ -230,16 +239,12 @@ NamedTensors unsplit_prior_state(const NamedTensors& state, int64_t split) {
   NamedTensors out;
   for (const auto& [key, t] : state) {
     if (key.rfind("multi_person.", 0) == 0) continue;
-    std::string k = key;
-    for (const auto& [from, offset] : {std::pair<std::string, int64_t>{"seqTransEncoder_start.layers.", 0},
-                                       std::pair<std::string, int64_t>{"seqTransEncoder_end.layers.", split}})
-      if (key.rfind(from, 0) == 0) {
-        const std::string rest = key.substr(from.size());
-        const size_t dot = rest.find('.');
-        PM_CHECK(dot != std::string::npos && dot > 0 && rest.find_first_not_of("0123456789") == dot,
-                 "ComMDM: unexpected key ", key, " (expected ", from, "<k>.<name>)");
-        k = "seqTransEncoder.layers." + std::to_string(std::stoll(rest.substr(0, dot)) + offset) + rest.substr(dot);
-      }
+    std::string k = key, tail;
+    int64_t layer = 0;
+    if (layer_key(key, "seqTransEncoder_start.layers.", layer, tail))
+      k = "seqTransEncoder.layers." + std::to_string(layer) + tail;
+    else if (layer_key(key, "seqTransEncoder_end.layers.", layer, tail))
+      k = "seqTransEncoder.layers." + std::to_string(layer + split) + tail;
     out.emplace_back(k, t);
   }
   return out;

@@ -76,6 +76,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   nlohmann::json settings = {{"mode", opt.mode},   {"prefix", opt.prefix}, {"max_train", opt.max_train},
                              {"splits", opt.splits}, {"batch", opt.batch},   {"lr", opt.lr},
                              {"seed", opt.seed}};
+  nlohmann::json now, stored;  // a resumed run's settings and the run's record, checked once the data is read
   if (opt.resume) {
     model = nn::load_commdm(opt.out, &resumed);
     ResumePoint at = resume_point("train commdm", opt.out, resumed);
@@ -83,7 +84,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     log_rows = std::move(at.log_rows);
     // The block's shape comes from the file; options asking for another one are refused too.
     const nn::ComMdmConfig& have = model->com_config;
-    nlohmann::json now = settings, stored = model->config.extra.value("train_commdm", nlohmann::json::object());
+    now = settings, stored = model->config.extra.value("train_commdm", nlohmann::json::object());
     const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
         {"func", opt.block.func, have.func},
         {"com_layers", opt.block.layers, have.layers},
@@ -92,7 +93,6 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
         {"prior_dropout", opt.block.prior_dropout, have.prior_dropout}};
     for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
     if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;
-    check_resume_settings("train commdm", opt.out, stored, now);
   } else {
     PM_CHECK(!opt.prior.empty(), "train commdm: a fresh run needs --prior (a single-person checkpoint)");
     Generator init(opt.seed ^ 0xC0FFEE1234567ull);
@@ -113,10 +113,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     settings["sequences"] = ds.num_sequences();
     model->config.extra["train_commdm"] = settings;
   } else {
-    check_resume_settings("train commdm", opt.out,
-                          {{"sequences", model->config.extra.value("train_commdm", nlohmann::json::object())
-                                             .value("sequences", ds.num_sequences())}},
-                          {{"sequences", ds.num_sequences()}});
+    now["sequences"] = ds.num_sequences();
+    check_resume_settings("train commdm", opt.out, stored, now);
   }
   const nn::MdmConfig& mc = model->config;
   const infer::GaussianDiffusion diffusion(infer::training_diffusion(*model));
