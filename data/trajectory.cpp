@@ -263,41 +263,35 @@ std::vector<Stroke> hello_letters() {
 
 HelloPaths hello_paths(int64_t frames) {
   PM_CHECK(frames >= kMinTrajectoryFrames, "hello paths: expected at least ", kMinTrajectoryFrames, " frames, got ", frames);
-  // The word in the body frame: +X is the body's left, so writing left to right (as the person sees
-  // it) runs from +X to −X; 0.2 m letters, 0.28 m tall, 0.45 m in front, 1.05 to 1.33 m high.
-  const double letter = 0.2, gap = 0.05, height = 0.28;
-  std::vector<std::pair<double, double>> pts;  // (lateral x, height y)
+  // The word on a wall to the body's left (+X is left when facing +Z): 0.2 m letters, 0.28 m
+  // tall, 1.05 to 1.33 m high, in the plane x = 0.42, running along +Z. The root walks straight
+  // along +Z beside it and keeps up with the writing; seen from the body's right (the viewer's
+  // #yaw=-1.57), the word reads left to right.
+  const double letter = 0.2, gap = 0.05, height = 0.28, wall = 0.42, lead = 0.1;
+  std::vector<std::pair<double, double>> pts;  // (along the wall z, height y)
   const auto letters = hello_letters();
   for (size_t i = 0; i < letters.size(); ++i)
-    for (const auto& [u, v] : letters[i]) {
-      const double along = static_cast<double>(i) * (letter + gap) + u * letter;
-      pts.push_back({0.55 - along, 1.05 + v * height});
-    }
+    for (const auto& [u, v] : letters[i]) pts.push_back({static_cast<double>(i) * (letter + gap) + u * letter, 1.05 + v * height});
   std::vector<double> arc(pts.size(), 0.0);
   for (size_t i = 1; i < pts.size(); ++i)
     arc[i] = arc[i - 1] + std::hypot(pts[i].first - pts[i - 1].first, pts[i].second - pts[i - 1].second);
+  const double length = static_cast<double>(letters.size()) * (letter + gap) - gap;
   HelloPaths out;
   out.root = Tensor::empty(Shape{frames, 3});
   out.left_wrist = Tensor::empty(Shape{frames, 3});
   size_t seg = 1;
   for (int64_t t = 0; t < frames; ++t) {
     const double u = static_cast<double>(t) / static_cast<double>(frames - 1);
-    // The root: 1.5 m forward along +Z, bending 0.15 m to the left (the heading, which follows the
-    // tangent, turns 11°), so the word stays legible from behind.
-    const double rx = 0.15 * u * u, rz = 1.5 * u;
-    const double yaw = std::atan2(0.3 * u, 1.5);
-    out.root.data()[3 * t] = static_cast<float>(rx);
+    out.root.data()[3 * t] = 0.0f;
     out.root.data()[3 * t + 1] = 0.93f;
-    out.root.data()[3 * t + 2] = static_cast<float>(rz);
-    const double s = u * arc.back();
+    out.root.data()[3 * t + 2] = static_cast<float>(length * u);
+    const double s = u * arc.back();  // the pen moves at a constant speed along the strokes
     while (seg + 1 < pts.size() && arc[seg] < s) ++seg;
     const double span = arc[seg] - arc[seg - 1], w = span > 0 ? (s - arc[seg - 1]) / span : 0.0;
-    const double lx = pts[seg - 1].first + w * (pts[seg].first - pts[seg - 1].first);
-    const double ly = pts[seg - 1].second + w * (pts[seg].second - pts[seg - 1].second);
-    const auto [wx, wz] = rotate_xz(lx, 0.45, yaw);  // body frame (x left, z forward) to the world
-    out.left_wrist.data()[3 * t] = static_cast<float>(rx + wx);
-    out.left_wrist.data()[3 * t + 1] = static_cast<float>(ly);
-    out.left_wrist.data()[3 * t + 2] = static_cast<float>(rz + wz);
+    out.left_wrist.data()[3 * t] = static_cast<float>(wall);
+    out.left_wrist.data()[3 * t + 1] = static_cast<float>(pts[seg - 1].second + w * (pts[seg].second - pts[seg - 1].second));
+    out.left_wrist.data()[3 * t + 2] =
+        static_cast<float>(lead + pts[seg - 1].first + w * (pts[seg].first - pts[seg - 1].first));
   }
   return out;
 }

@@ -55,9 +55,9 @@ TrajectoryFeatures trajectory_features(const Tensor& root_path, const std::vecto
 // Writes a trajectory CSV with the header x,y,z (or x,z for a root path, `horizontal`).
 void write_trajectory_csv(const std::string& path, const Tensor& points, bool horizontal);
 
-// The paper's composition demo: the root walks a gently bending path forward while the left wrist writes
-// "hello" in the air in front of the body (strokes in the body's frame, resampled evenly by arc
-// length). Both (frames, 3) world positions; the root's y is the standing pelvis height.
+// The paper's composition demo: the root walks a straight path forward while the left wrist writes
+// "hello" in the air on its left (strokes resampled evenly by arc length, the pen keeping pace with
+// the walk). Both (frames, 3) world positions; the root's y is the standing pelvis height.
 struct HelloPaths {
   Tensor root, left_wrist;
 };

@@ -141,6 +141,7 @@ ControlEvalResult evaluate_control(const nn::Mdm& prior, const std::vector<Contr
 
   ControlEvalResult r;
   r.motions = opt.motions;
+  for (const auto& m : singles) r.control_models.push_back(m.name);
   r.steps = infer::GaussianDiffusion(infer::model_diffusion(prior, opt.steps)).num_steps();
   const int64_t total = static_cast<int64_t>(jobs.size() * opt.densities.size());
   int64_t done = 0;
@@ -211,7 +212,11 @@ nlohmann::json ControlEvalResult::to_json() const {
                       {"foot_skating", r.scores.foot_skating},
                       {"accuracy", r.scores.accuracy},
                       {"seconds", r.seconds}});
-  return {{"motions", motions}, {"steps", steps}, {"rows", rows_j}, {"gates", gates_json(gates)}};
+  return {{"motions", motions},
+          {"steps", steps},
+          {"control_models", control_models},
+          {"rows", rows_j},
+          {"gates", gates_json(gates)}};
 }
 
 std::string ControlEvalResult::table() const {

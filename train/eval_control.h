@@ -59,6 +59,7 @@ struct ControlEvalResult {
   int64_t motions = 0, steps = 0;
   std::vector<ControlEvalRow> rows;
   std::vector<Gate> gates;
+  std::vector<std::string> control_models;  // as the user named them (for the JSON)
   nlohmann::json to_json() const;
   std::string table() const;
 };

@@ -1,15 +1,20 @@
 // Joint control from the executable: fine-tune a tiny prior for the root and the left wrist, write
 // the hello trajectories, blend both models along them (the output follows the CSVs in world
-// coordinates), control from a motion file, pack without the pe tables, and the errors a user meets.
+// coordinates), control from a motion file, pack without the pe tables, the errors a user meets,
+// and the shipped control models.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 #include "data/motion_file.h"
 #include "data/skeleton.h"
 #include "data/trajectory.h"
 #include "infer/generate.h"
+#include "nn/checkpoint.h"
+#include "nn/commdm.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
 #include "support/tiny_corpus.h"
@@ -112,6 +117,33 @@ TEST_F(ControlCli, FineTuneBlendAlongTrajectoriesAndFromAMotion) {
                 out),
             0);
   EXPECT_NE(out.find("y.h5"), std::string::npos) << out;
+}
+
+TEST_F(ControlCli, TheShippedControlModelsFitTheShippedPriorAndBlend) {
+  // Each shipped fine-tune names the prior it was made from by its weights' fingerprint: a new
+  // shipped prior without new fine-tunes fails here.
+  const std::string models = std::string(PM_SOURCE_DIR) + "/data/models/";
+  const nn::Checkpoint prior = nn::load_checkpoint(models + "prior.h5");
+  for (const char* mask : {"root_horizontal", "left_wrist", "right_wrist", "left_foot", "right_foot"}) {
+    const nn::Checkpoint ck = nn::load_checkpoint(models + "control_" + mask + ".h5");
+    EXPECT_EQ(ck.config.at("inpainting_mask"), nlohmann::json::array({mask}));
+    EXPECT_EQ(ck.config.at("finetuned_from").at("fingerprint"), nn::prior_fingerprint(prior.state_dict)) << mask;
+    EXPECT_EQ(ck.config.at("normalization"), prior.config.at("normalization")) << mask;
+    EXPECT_TRUE(ck.optimizer.empty()) << mask;
+  }
+  std::string out;
+  ASSERT_EQ(run("trajectory --out " + path("hello"), out), 0) << out;
+  ASSERT_EQ(run("control --model root_horizontal --model left_wrist --control " + path("hello/root.csv") +
+                " --joint root --control " + path("hello/left_wrist.csv") + " --joint left_wrist --text \"a person "
+                "walks forward\" --steps 5 --out " + path("c.h5"),
+                out),
+            0)
+      << out;
+  const data::MotionFile c = data::read_motion_file(path("c.h5"));
+  EXPECT_EQ(c.joints.shape(), (Shape{1, 196, 22, 3}));
+  const Tensor wrist = data::read_trajectory_csv(path("hello/left_wrist.csv"), false, 196);
+  for (int64_t t = 0; t < 196; t += 15)
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(c.joints.data()[(t * 22 + 20) * 3 + k], wrist.data()[3 * t + k], 1e-4);
 }
 
 }  // namespace

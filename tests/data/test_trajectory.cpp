@@ -149,22 +149,22 @@ TEST_F(TrajectoryCsv, BadFilesSayWhatIsWrong) {
   EXPECT_NO_THROW(data::read_trajectory_csv(write("r.csv", ok), true, 196));
 }
 
-TEST(Trajectory, HelloPathsAreHumanAndInFrontOfTheBody) {
+TEST(Trajectory, HelloPathsAreHumanAndBesideTheBody) {
   const data::HelloPaths h = data::hello_paths(196);
   ASSERT_EQ(h.root.shape(), (Shape{196, 3}));
   ASSERT_EQ(h.left_wrist.shape(), (Shape{196, 3}));
   for (int64_t t = 0; t < 196; ++t) {
     const float* r = h.root.data() + 3 * t;
     const float* w = h.left_wrist.data() + 3 * t;
-    const double reach = std::hypot(w[0] - r[0], w[2] - r[2]);
-    EXPECT_GT(reach, 0.4) << t;
-    EXPECT_LT(reach, 0.8) << t;
+    // Within an arm's reach of the pelvis, on its left, at chest height.
+    EXPECT_LT(std::hypot(w[0] - r[0], w[1] - 1.35, w[2] - r[2]), 0.65) << t;
+    EXPECT_FLOAT_EQ(w[0] - r[0], 0.42f);
     EXPECT_GE(w[1], 1.04f);
     EXPECT_LE(w[1], 1.34f);
-    if (t > 0) EXPECT_LT(std::hypot(w[0] - w[-3], w[1] - w[-2], w[2] - w[-1]), data::kMaxJumpMetres);
+    if (t > 0) EXPECT_LT(std::hypot(w[0] - w[-3], w[1] - w[-2], w[2] - w[-1]), 0.05) << t;
   }
-  // The root ends 1.5 m ahead.
-  EXPECT_NEAR(h.root.data()[3 * 195 + 2], 1.5, 1e-5);
+  // The root walks the word's length, 1.2 m, straight along +Z.
+  EXPECT_NEAR(h.root.data()[3 * 195 + 2], 1.2, 1e-5);
 }
 
 }  // namespace
