@@ -115,7 +115,7 @@ void add_control(CLI::App& app) {
                                                            "last N steps (0: off)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--guidance-lr", o->c.guidance_lr, "Step size of the spatial guidance")->capture_default_str();
+  cmd->add_option("--guidance-lr", o->c.guidance_lr, "Spatial guidance: the fraction of each Polyak step taken (0, 1]")->capture_default_str();
   add_output_options(cmd, o->out);
   cmd->callback([o] {
     std::vector<std::unique_ptr<nn::Mdm>> owned;

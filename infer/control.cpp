@@ -96,8 +96,9 @@ data::MotionFile control(const std::vector<const nn::Mdm*>& models, const Contro
            " weights for ", models.size(), " models; give one weight per --model");
   for (float w : opt.weights) PM_CHECK(std::isfinite(w), "control: a blending weight is not a finite number");
   PM_CHECK(std::isfinite(opt.guidance), "control: the guidance scale is not a finite number");
-  PM_CHECK(opt.guidance_steps >= 0 && opt.guidance_iters >= 1 && opt.guidance_lr > 0,
-           "control: expected guidance_steps >= 0, guidance_iters >= 1 and guidance_lr > 0");
+  PM_CHECK(opt.guidance_steps >= 0 && opt.guidance_iters >= 1 && opt.guidance_lr > 0 && opt.guidance_lr <= 1,
+           "control: expected guidance steps >= 0, iterations >= 1 and a step fraction in (0, 1], got ", opt.guidance_steps,
+           ", ", opt.guidance_iters, " and ", opt.guidance_lr);
 
   std::vector<std::string> masks = opt.masks;
   if (masks.empty())

@@ -179,6 +179,9 @@ TEST_F(Control, BadInputFailsClearly) {
   o.weights = {1.0f};
   expect_error([&] { infer::control({wrist_, wrist_}, s, o); }, {"1 weights for 2 models"});
   expect_error([&] { infer::control({model_}, s, options()); }, {"no control mask", "--mask"});
+  infer::ControlOptions g = options();
+  g.guidance_steps = 2, g.guidance_lr = 2.0f;
+  expect_error([&] { infer::control({wrist_}, s, g); }, {"step fraction in (0, 1]", "2"});
   infer::ControlSignal wide = s;
   wide.features = Tensor::zeros(Shape{1, 8, 200});
   expect_error([&] { infer::control({wrist_}, wide, options()); }, {"expected signal features (S, T, 263)"});
