@@ -24,9 +24,14 @@ std::string default_control_path(const std::string& mask) {
   return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/control_" + mask + ".h5";
 }
 
+namespace {
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+}  // namespace
+
 std::string control_model_path(const std::string& m) {
-  auto ends_h5 = m.size() >= 3 && m.compare(m.size() - 3, 3, ".h5") == 0;
-  if (std::filesystem::exists(m) || ends_h5) return m;
+  if (std::filesystem::exists(m) || ends_with(m, ".h5")) return m;
   const std::string shipped = default_control_path(m);
   PM_CHECK(std::filesystem::exists(shipped), "--model ", m, ": no such file, and no shipped control model ", shipped);
   return shipped;
@@ -35,10 +40,6 @@ std::string control_model_path(const std::string& m) {
 namespace {
 
 bool is_root_name(const std::string& j) { return j == "root" || j == "pelvis" || j == "root_horizontal"; }
-
-bool ends_with(const std::string& s, const std::string& suffix) {
-  return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
-}
 
 // The signal from trajectory CSVs, paired in order with their --joint names.
 infer::ControlSignal csv_signal(const std::vector<std::string>& files, const std::vector<std::string>& joints,
@@ -130,12 +131,7 @@ void add_control(CLI::App& app) {
     infer::ControlSignal signal;
     if (csvs > 0) {
       PM_CHECK(csvs == o->controls.size(), "control: give either one motion file or trajectory CSVs, not both");
-      std::vector<std::string> controlled = o->masks;
-      if (controlled.empty())
-        for (const nn::Mdm* m : models)
-          for (const auto& name : infer::model_masks(*m))
-            if (std::find(controlled.begin(), controlled.end(), name) == controlled.end()) controlled.push_back(name);
-      signal = csv_signal(o->controls, o->joints, controlled, max_frames);
+      signal = csv_signal(o->controls, o->joints, infer::control_masks(models, o->masks), max_frames);
     } else {
       PM_CHECK(o->controls.size() == 1, "control: expected one motion file, got ", o->controls.size());
       PM_CHECK(o->joints.empty(), "control: --joint names the joints of CSVs; a motion file's joints come from the masks");

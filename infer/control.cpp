@@ -36,6 +36,15 @@ std::vector<std::string> model_masks(const nn::Mdm& model) {
   return m.get<std::vector<std::string>>();
 }
 
+std::vector<std::string> control_masks(const std::vector<const nn::Mdm*>& models, const std::vector<std::string>& override) {
+  if (!override.empty()) return override;
+  std::vector<std::string> masks;
+  for (const nn::Mdm* m : models)
+    for (const auto& name : model_masks(*m))
+      if (std::find(masks.begin(), masks.end(), name) == masks.end()) masks.push_back(name);
+  return masks;
+}
+
 std::vector<std::string> controlled_joints(const std::vector<std::string>& masks) {
   std::vector<std::string> out;
   auto add = [&](const std::string& j) {
@@ -100,11 +109,7 @@ data::MotionFile control(const std::vector<const nn::Mdm*>& models, const Contro
            "control: expected guidance steps >= 0, iterations >= 1 and a step fraction in (0, 1], got ", opt.guidance_steps,
            ", ", opt.guidance_iters, " and ", opt.guidance_lr);
 
-  std::vector<std::string> masks = opt.masks;
-  if (masks.empty())
-    for (const nn::Mdm* m : models)
-      for (const auto& name : model_masks(*m))
-        if (std::find(masks.begin(), masks.end(), name) == masks.end()) masks.push_back(name);
+  const std::vector<std::string> masks = control_masks(models, opt.masks);
   PM_CHECK(!masks.empty(), "control: no control mask: the models are not fine-tuned for control; name the "
                            "features to inpaint (--mask left_wrist, ...)");
   const bool filter = opt.filter_noise < 0 ? first.config.extra.value("filter_noise", false) : opt.filter_noise != 0;

@@ -58,6 +58,9 @@ struct ControlOptions {
 // A model's control masks (its config's "inpainting_mask"; none for a plain prior).
 std::vector<std::string> model_masks(const nn::Mdm& model);
 
+// What a sampling run controls: `override` when given, else the union of the models' masks (in order).
+std::vector<std::string> control_masks(const std::vector<const nn::Mdm*>& models, const std::vector<std::string>& override);
+
 // The skeleton joints a set of masks controls: root and root_horizontal control the pelvis, a
 // joint name its joint; other names (lower_body, prefix, ...) control no single joint.
 std::vector<std::string> controlled_joints(const std::vector<std::string>& masks);

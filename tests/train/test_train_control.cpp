@@ -63,11 +63,12 @@ TEST_F(TrainControl, StartsFromThePriorAndRecordsWhatItControls) {
 }
 
 TEST_F(TrainControl, TheMaskChangesTraining) {
-  // The same seed with and without the control features kept clean gives other weights.
+  // The same seed with and without the control features kept clean gives other weights (a plain
+  // fine-tune from the prior, no mask, is train_prior with init_from alone).
   train::PriorTrainOptions a = finetune("a.h5", 2), b = finetune("b.h5", 2);
-  b.masks = {"root_horizontal"};
+  b.masks.clear();
   train::train_control(a);
-  train::train_control(b);
+  train::train_prior(b);
   EXPECT_NE(nn::load_checkpoint(a.out).state_dict[0].second.to_vector(),
             nn::load_checkpoint(b.out).state_dict[0].second.to_vector());
 }
