@@ -73,6 +73,13 @@ void add_train(CLI::App& app) {
   ctl->add_option("--lr", f->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--save-every", f->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--seed", f->seed, "Seed of every random draw")->capture_default_str();
+  ctl->add_option("--keyframes", f->keyframe_prob, "Probability that a sample's control is restricted to random "
+                                                   "keyframes (sparse control; 0: dense only, as the original)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
+  ctl->add_option("--max-keyframes", f->max_keyframes, "A sparse sample keeps 1 to this many frames")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
   ctl->callback([f, mask_text] {
     f->masks.clear();
     for (const auto& m : *mask_text)

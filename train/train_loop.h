@@ -23,7 +23,7 @@ inline Generator stream(uint64_t seed, int64_t step, int s) {
   return g;
 }
 
-enum Stream { kData = 0, kTimestep = 1, kNoise = 2, kDropout = 3, kOtherNoise = 4 };
+enum Stream { kData = 0, kTimestep = 1, kNoise = 2, kDropout = 3, kOtherNoise = 4, kKeyframes = 5 };
 
 // Appends rows to a `step,loss` CSV (or starts it, with the header, when append is false).
 void write_log(const std::string& path, const std::vector<std::pair<int64_t, double>>& rows, bool append);

@@ -24,6 +24,7 @@ struct StepBatch {
   data::HumanMLDataset::Batch batch;
   std::vector<int64_t> t;
   Tensor noise;
+  Tensor keep;  // the control's known features (fine-tuning), else undefined
 };
 
 StepBatch make_batch(const data::HumanMLDataset& ds, const PriorTrainOptions& opt, int64_t step, int64_t steps_T) {
@@ -36,10 +37,40 @@ StepBatch make_batch(const data::HumanMLDataset& ds, const PriorTrainOptions& op
   b.batch = ds.sample_batch(std::span<const int64_t>(order.data() + at * opt.batch, opt.batch), data_rng);
   for (int64_t i = 0; i < opt.batch; ++i) b.t.push_back(static_cast<int64_t>(data::uniform_below(t_rng, steps_T)));
   b.noise = Tensor::randn(b.batch.motion.shape(), noise_rng);
+  b.keep = control_keep_mask(opt, b.batch.lengths, b.batch.motion.size(1), step);
   return b;
 }
 
 }  // namespace
+
+Tensor control_keep_mask(const PriorTrainOptions& opt, const std::vector<int64_t>& lengths, int64_t frames, int64_t step) {
+  if (opt.masks.empty()) return Tensor();
+  Tensor keep = data::inpainting_mask_batch(opt.masks, lengths, frames);
+  if (opt.keyframe_prob <= 0) return keep;
+  const int64_t B = static_cast<int64_t>(lengths.size()), F = keep.size(2);
+  Generator rng = stream(opt.seed, step, kKeyframes);
+  std::vector<float> chosen(static_cast<size_t>(frames));
+  for (int64_t b = 0; b < B; ++b) {
+    float u = 0;
+    rng.uniform(&u, 1);
+    const int64_t k = 1 + static_cast<int64_t>(data::uniform_below(rng, static_cast<uint64_t>(opt.max_keyframes)));
+    if (u >= opt.keyframe_prob) continue;  // dense; both draws are taken either way
+    const int64_t len = std::min(lengths[static_cast<size_t>(b)], frames);
+    // k distinct frames of [0, len) by a partial Fisher–Yates shuffle.
+    std::vector<int64_t> order(static_cast<size_t>(len));
+    for (int64_t i = 0; i < len; ++i) order[static_cast<size_t>(i)] = i;
+    std::fill(chosen.begin(), chosen.end(), 0.0f);
+    for (int64_t i = 0; i < std::min(k, len); ++i) {
+      const int64_t j = i + static_cast<int64_t>(data::uniform_below(rng, static_cast<uint64_t>(len - i)));
+      std::swap(order[static_cast<size_t>(i)], order[static_cast<size_t>(j)]);
+      chosen[static_cast<size_t>(order[static_cast<size_t>(i)])] = 1.0f;
+    }
+    float* row = keep.data() + b * frames * F;
+    for (int64_t t = 0; t < frames; ++t)
+      if (chosen[static_cast<size_t>(t)] == 0.0f) std::fill(row + t * F, row + (t + 1) * F, 0.0f);
+  }
+  return keep;
+}
 
 Tensor masked_l2(const Tensor& pred, const Tensor& target, const Tensor& mask) {
   PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape(), "masked_l2: expected pred and target (B, T, F) of one shape, got ",
@@ -64,6 +95,10 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   PM_CHECK(!opt.out.empty(), what, ": an output checkpoint path is required");
   PM_CHECK(opt.masks.empty() || finetune, what, ": inpainting masks are for fine-tuning a prior (train control --prior)");
   for (const auto& name : opt.masks) data::mask_feature_indices(name);  // throws, listing the valid names
+  PM_CHECK(opt.keyframe_prob >= 0 && opt.keyframe_prob <= 1, what, ": --keyframes is a probability in [0, 1], got ",
+           opt.keyframe_prob);
+  PM_CHECK(opt.keyframe_prob == 0 || !opt.masks.empty(), what, ": --keyframes sparsifies a control mask (give --mask)");
+  PM_CHECK(opt.max_keyframes >= 1, what, ": --max-keyframes must be at least 1, got ", opt.max_keyframes);
   data::HumanMLDataset ds(opt.data, opt.split);
   PM_CHECK(ds.size() >= opt.batch, what, ": ", opt.data, " has ", ds.size(), " training items, fewer than one batch of ",
            opt.batch);
@@ -77,6 +112,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
                              {"seed", opt.seed},             {"weight_decay", opt.weight_decay},
                              {"grad_clip", opt.grad_clip}, {"split", opt.split}};
   if (finetune) settings["prior"] = opt.init_from, settings["mask"] = opt.masks;  // named as the flags
+  if (opt.keyframe_prob > 0) settings["keyframes"] = opt.keyframe_prob, settings["max_keyframes"] = opt.max_keyframes;
   if (opt.resume) {
     model = nn::load_mdm(opt.out, &resumed);
     ResumePoint at = resume_point(what, opt.out, resumed);
@@ -88,6 +124,11 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
       stored["mask"] = model->config.extra.value("inpainting_mask", std::vector<std::string>{});
     nlohmann::json now = settings;
     now["mask"] = opt.masks;
+    // A sparse run resumed dense (or the reverse) is refused too.
+    if (finetune || stored.contains("keyframes")) {
+      if (!stored.contains("keyframes")) stored["keyframes"] = 0.0;
+      now["keyframes"] = opt.keyframe_prob;
+    }
     check_resume_settings(what, opt.out, stored, now);
   } else if (finetune) {
     const nn::Checkpoint prior = nn::load_checkpoint(opt.init_from);
@@ -160,9 +201,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     dropout_rng = stream(opt.seed, step, kDropout);
     flat.zero_grad();
     // Fine-tuning: the control features stay clean in x_t (√ᾱ_t·x0); the loss still covers all.
-    const Tensor keep = opt.masks.empty() ? Tensor()
-                                          : data::inpainting_mask_batch(opt.masks, b.batch.lengths, b.batch.motion.size(1));
-    Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise, keep);
+    Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise, b.keep);
     Tensor text = model->encode_text(b.batch.texts);
     Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text);
     Tensor loss = masked_l2(x0_hat, b.batch.motion, b.batch.mask);

@@ -29,6 +29,12 @@ struct PriorTrainOptions {
   // Inpainting mask names (data/masks.h): these features of x_t are √ᾱ_t·x0, never noised, in
   // every training step (InpaintingGaussianDiffusion). Stored in the config as "inpainting_mask".
   std::vector<std::string> masks;
+  // Sparse control (beyond the original, which fine-tunes on dense masks only): with this
+  // probability a training sample's control is restricted to k random frames of its motion, k
+  // uniform in [1, max_keyframes], so the fine-tune also learns the keyframe densities it is
+  // sampled and evaluated with (the other frames' control features are noised as usual).
+  double keyframe_prob = 0.0;
+  int64_t max_keyframes = 10;
   nn::MdmConfig model;  // a fresh run fills model.text_encoder with the corpus vocabulary
   infer::DiffusionConfig diffusion;
   int64_t batch = 64;
@@ -48,6 +54,11 @@ TrainResult train_prior(const PriorTrainOptions& opt);
 
 // `priormdm train control`: train_prior with init_from and at least one mask required.
 TrainResult train_control(const PriorTrainOptions& opt);
+
+// The known-feature mask of training step `step` (B, T, F): inpainting_mask_batch of opt.masks,
+// each row restricted to random keyframes with probability opt.keyframe_prob. A function of
+// (opt.seed, step) alone, like every other draw of the step. Undefined when opt.masks is empty.
+Tensor control_keep_mask(const PriorTrainOptions& opt, const std::vector<int64_t>& lengths, int64_t frames, int64_t step);
 
 // The per-sample masked L2 of the original (masked_l2): Σ(x̂0 − x0)²·mask / (Σmask · F) for each
 // row, then the batch mean. pred, target (B, T, F); mask (B, T), 1 on valid frames.

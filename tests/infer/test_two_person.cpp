@@ -180,7 +180,9 @@ TEST_F(TwoPerson, PrefixCompletionKeepsTheKnownFramesExactly) {
           for (int64_t f = 0; f < 263; f += 37) {
             const float got = out.features.data()[((s * 2 + p) * 12 + t) * 263 + f];
             const float known = in.features.data()[((s / 2 * 2 + p) * 16 + t) * 263 + f];
-            if (t < o.prefix) EXPECT_NEAR(got, known, 1e-5f * (1 + std::abs(known))) << s << p << t << f;
+            if (t < o.prefix) {
+              EXPECT_NEAR(got, known, 1e-5f * (1 + std::abs(known))) << s << p << t << f;
+            }
           }
     // The known prefix decodes to the same placed joints.
     for (int64_t t = 0; t < o.prefix; ++t)

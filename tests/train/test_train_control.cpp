@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <set>
 
+#include "data/masks.h"
 #include "data/synth/corpus.h"
 #include "nn/commdm.h"
 #include "nn/mdm.h"
@@ -92,6 +94,82 @@ TEST_F(TrainControl, ResumeIsExactAndRefusesOtherMasks) {
     EXPECT_EQ(a.state_dict[i].second.to_vector(), b.state_dict[i].second.to_vector()) << a.state_dict[i].first;
 }
 
+TEST(ControlKeepMask, KeyframesRestrictRowsToOneToMaxFramesOfTheMotion) {
+  train::PriorTrainOptions o;
+  o.masks = {"left_wrist"};
+  o.seed = 3;
+  const std::vector<int64_t> lengths = {40, 3, 60, 60, 25, 60, 60, 60};
+  const int64_t T = 60, F = 263;
+  const Tensor dense = data::inpainting_mask_batch(o.masks, lengths, T);
+  EXPECT_EQ(train::control_keep_mask(o, lengths, T, 7).to_vector(), dense.to_vector());  // keyframe_prob 0: dense
+  o.keyframe_prob = 1.0, o.max_keyframes = 4;
+  const std::vector<int> wrist = data::mask_feature_indices("left_wrist");
+  std::set<int64_t> counts;
+  for (int64_t step = 0; step < 20; ++step) {
+    const Tensor m = train::control_keep_mask(o, lengths, T, step);
+    ASSERT_EQ(m.shape(), (Shape{8, T, F}));
+    EXPECT_EQ(m.to_vector(), train::control_keep_mask(o, lengths, T, step).to_vector()) << "a function of (seed, step)";
+    for (int64_t b = 0; b < 8; ++b) {
+      int64_t frames = 0;
+      for (int64_t t = 0; t < T; ++t) {
+        const float* row = m.data() + (b * T + t) * F;
+        const float* full = dense.data() + (b * T + t) * F;
+        const bool on = row[wrist[0]] != 0;
+        for (int f = 0; f < F; ++f) ASSERT_EQ(row[f], on ? full[f] : 0.0f) << "a kept frame keeps the whole mask";
+        if (on) {
+          ASSERT_LT(t, lengths[static_cast<size_t>(b)]) << "keyframes lie inside the motion";
+        }
+        frames += on;
+      }
+      ASSERT_GE(frames, 1);
+      ASSERT_LE(frames, std::min<int64_t>(4, lengths[static_cast<size_t>(b)]));
+      counts.insert(frames);
+    }
+  }
+  EXPECT_EQ(counts, (std::set<int64_t>{1, 2, 3, 4})) << "k is uniform in [1, max_keyframes]";
+  EXPECT_NE(train::control_keep_mask(o, lengths, T, 0).to_vector(), train::control_keep_mask(o, lengths, T, 1).to_vector());
+  // With probability 1/2, about half the rows stay dense: 7 rows per step are longer than 4 frames
+  // (where dense and sparse differ), 140 over 20 steps, so 70 ± 4σ = 70 ± 24.
+  o.keyframe_prob = 0.5;
+  int dense_rows = 0;
+  for (int64_t step = 0; step < 20; ++step) {
+    const Tensor m = train::control_keep_mask(o, lengths, T, step);
+    for (int64_t b = 0; b < 8; ++b) {
+      int64_t frames = 0;
+      for (int64_t t = 0; t < T; ++t) frames += m.data()[(b * T + t) * F + wrist[0]] != 0;
+      dense_rows += frames == lengths[static_cast<size_t>(b)] && frames > 4;
+    }
+  }
+  EXPECT_NEAR(dense_rows, 70, 24);
+}
+
+TEST_F(TrainControl, SparseKeyframesTrainDifferentlyResumeExactlyAndAreRecorded) {
+  train::PriorTrainOptions straight = finetune("ks.h5", 6);
+  straight.keyframe_prob = 0.5, straight.max_keyframes = 3;
+  train::train_control(straight);
+  const nn::Checkpoint a = nn::load_checkpoint(straight.out);
+  EXPECT_EQ(a.config["train"]["keyframes"], 0.5);
+  EXPECT_EQ(a.config["train"]["max_keyframes"], 3);
+  train::PriorTrainOptions dense = finetune("kd.h5", 6);
+  train::train_control(dense);
+  EXPECT_NE(a.state_dict[0].second.to_vector(), nn::load_checkpoint(dense.out).state_dict[0].second.to_vector());
+
+  train::PriorTrainOptions half = straight;
+  half.out = path("kr.h5"), half.steps = 3;
+  train::train_control(half);
+  half.steps = 6, half.resume = true;
+  train::PriorTrainOptions as_dense = half;
+  as_dense.keyframe_prob = 0;
+  testing::expect_error([&] { train::train_control(as_dense); }, {"--keyframes: the run used 0.5"});
+  train::train_control(half);
+  const nn::Checkpoint b = nn::load_checkpoint(half.out);
+  for (size_t i = 0; i < a.state_dict.size(); ++i)
+    EXPECT_EQ(a.state_dict[i].second.to_vector(), b.state_dict[i].second.to_vector()) << a.state_dict[i].first;
+  // A dense run resumed sparse is refused as well.
+  dense.resume = true, dense.steps = 8, dense.keyframe_prob = 0.25;
+  testing::expect_error([&] { train::train_control(dense); }, {"--keyframes: the run used 0.0, this run asks for 0.25"});
+}
+
 TEST_F(TrainControl, BadInputFailsClearly) {
   using testing::expect_error;
   train::PriorTrainOptions o = finetune("x.h5", 2);
@@ -109,6 +187,11 @@ TEST_F(TrainControl, BadInputFailsClearly) {
   train::PriorTrainOptions p = base("y.h5", 2);
   p.masks = {"left_wrist"};
   expect_error([&] { train::train_prior(p); }, {"masks are for fine-tuning"});
+  o = finetune("x.h5", 2);
+  o.keyframe_prob = 1.5;
+  expect_error([&] { train::train_control(o); }, {"--keyframes is a probability in [0, 1], got 1.5"});
+  o.keyframe_prob = 0.5, o.max_keyframes = 0;
+  expect_error([&] { train::train_control(o); }, {"--max-keyframes must be at least 1, got 0"});
 }
 
 // eval control on a small procedural corpus: rows for every method and density, root control is
@@ -148,8 +231,9 @@ TEST(EvalControl, RowsGatesAndExactDenseRoot) {
     EXPECT_TRUE(std::isfinite(row.scores.avg_err)) << row.method;
     EXPECT_GE(row.scores.traj_err_50, row.scores.loc_err_50 > 0 ? 1e-9 : 0.0);
     EXPECT_LE(row.scores.traj_err_50, row.scores.traj_err_20);
-    if (row.density == 0 && row.masks == std::vector<std::string>{"root_horizontal"})
+    if (row.density == 0 && row.masks == std::vector<std::string>{"root_horizontal"}) {
       EXPECT_LT(row.scores.avg_err, 1e-4) << row.method << ": dense root velocities give the path exactly (xz)";
+    }
   }
   // Gates: each single against inpainting, and the blend's two joints against their singles.
   ASSERT_EQ(r.gates.size(), 4u);
