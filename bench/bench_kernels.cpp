@@ -12,6 +12,7 @@
 #include "bench/common.h"
 #include "tensor/check.h"
 #include "tensor/kernels/gemm.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "tensor/random.h"
 
 namespace {
@@ -90,6 +91,38 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK(BM_sgemm)->Apply(gemm_shapes);
 BENCHMARK(BM_sgemm_nn)->Apply(gemm_shapes);
+
+// The bf16 inference GEMM (AVX512-BF16; weight packed once, outside the timing), x · Wᵀ. Checked
+// against the fp32 product: bf16 operands put it about 0.3 % off normwise; a bug is O(1).
+void BM_gemm_bf16(benchmark::State& state) {
+  const int64_t M = state.range(0), K = state.range(1), N = state.range(2);
+  if (!pm::kernels::bf16_supported()) {
+    state.SkipWithError("no AVX512-BF16 on this CPU");
+    return;
+  }
+  const std::vector<float> a = gemm_randn(M * K, 1), w = gemm_randn(K * N, 2);
+  std::vector<float> c(static_cast<size_t>(M * N)), ref(c.size());
+  const pm::kernels::PackedBf16 packed(w.data(), N, K, K);
+  try {
+    pm::kernels::gemm_bf16(M, a.data(), K, packed, 0.0f, c.data(), N);
+    pm::kernels::sgemm(false, true, M, N, K, 1.0f, a.data(), K, w.data(), K, 0.0f, ref.data(), N);
+    double err = 0, norm = 0;
+    for (size_t i = 0; i < c.size(); ++i) err += (c[i] - ref[i]) * (c[i] - ref[i]), norm += ref[i] * ref[i];
+    PM_CHECK(std::sqrt(err / norm) < 1e-2, gemm_label("gemm_bf16", M, K, N),
+             ": result check failed before timing: normwise error ", std::sqrt(err / norm));
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  for (auto _ : state) {
+    pm::kernels::gemm_bf16(M, a.data(), K, packed, 0.0f, c.data(), N);
+    benchmark::DoNotOptimize(c.data());
+    benchmark::ClobberMemory();
+  }
+  state.counters["GFLOP/s"] = benchmark::Counter(2e-9 * static_cast<double>(M) * N * K,
+                                                 benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_gemm_bf16)->Apply(gemm_shapes);
 
 void BM_sgemm_batched(benchmark::State& state) {
   const int64_t batch = state.range(0), M = state.range(1), K = state.range(2), N = state.range(3);

@@ -1,16 +1,23 @@
 // Google Benchmark for the full-size MDM denoiser (D 512, 8 layers, 4 heads, ff 1024, F 263,
 // T 196): one eval-mode forward at batch 2 (one CFG pair), 20 and 64, and one training step
-// (forward, backward, AdamW) at batch 64. bench/compare_mdm.sh runs PyTorch's
-// ../shared/peer/torch_mdm_step.py beside it and prints the ratios.
+// (forward, backward, AdamW) at batch 64; and one ComMDM training step at batch 64 (both persons
+// through the frozen prior, the communication block forward and backward for person 0, AdamW on the
+// block). bench/compare runs the PyTorch and ONNX Runtime peers beside it and prints the ratios.
+// Each benchmark reports the process's peak resident memory (peak_RSS_MB): run one per process
+// (bench/compare does) for a per-benchmark figure.
 // Before timing, each benchmark checks its forward: finite, identical on a second run, and row 0
 // equal (to 1e-5) to row 0 of a batch-1 forward of the same input (batches must not mix).
 #include <benchmark/benchmark.h>
 
+#include <sys/resource.h>
+
 #include <cmath>
 
 #include "bench/common.h"
+#include "nn/commdm.h"
 #include "nn/mdm.h"
 #include "nn/optim.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "tensor/ops.h"
 
 namespace {
@@ -42,6 +49,12 @@ double forward_flops(int64_t B) {
   return B * (L * per_layer + 2 * kT * kF * D * 2 + 2 * 2 * D * D + 2 * 512 * D);
 }
 
+double peak_rss_mb() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
+}
+
 void check_forward(Setup& s) {
   pm::NoGradGuard no_grad;
   pm::Tensor a = s.model.forward(s.x, s.t, s.text, s.uncond), b = s.model.forward(s.x, s.t, s.text, s.uncond);
@@ -67,8 +80,39 @@ void BM_mdm_forward(benchmark::State& state) {
   for (auto _ : state) benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data());
   state.counters["GFLOP/s"] =
       benchmark::Counter(1e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["peak_RSS_MB"] = peak_rss_mb();
 }
 BENCHMARK(BM_mdm_forward)->ArgName("B")->Arg(2)->Arg(20)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The same forward on the bf16 inference path (--precision bf16): the weights are packed on the
+// first forward inside the scope (untimed), as a sampler packs them once for all its steps.
+// Checked first: within 1e-2 (normwise, relative to max |x0|) of the fp32 forward.
+void BM_mdm_forward_bf16(benchmark::State& state) {
+  if (!pm::kernels::bf16_supported()) {
+    state.SkipWithError("no AVX512-BF16 on this CPU");
+    return;
+  }
+  Setup s(state.range(0));
+  s.model.eval();
+  pm::NoGradGuard no_grad;
+  const pm::Tensor fp32 = s.model.forward(s.x, s.t, s.text, s.uncond);
+  pm::set_inference_precision(pm::Precision::kBf16);
+  {
+    const pm::PrecisionScope scope;
+    try {
+      const pm::Tensor y = s.model.forward(s.x, s.t, s.text, s.uncond);
+      pm::bench::check_close(y.data(), fp32.data(), static_cast<long>(y.numel()), 1e-2, "MDM bf16 forward vs fp32");
+      for (auto _ : state) benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data());
+    } catch (const std::exception& e) {
+      state.SkipWithError(e.what());
+    }
+  }
+  pm::set_inference_precision(pm::Precision::kFp32);
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(1e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["peak_RSS_MB"] = peak_rss_mb();
+}
+BENCHMARK(BM_mdm_forward_bf16)->ArgName("B")->Arg(2)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_mdm_train_step(benchmark::State& state) {
   Setup s(state.range(0));
@@ -98,8 +142,58 @@ void BM_mdm_train_step(benchmark::State& state) {
   // Forward plus a backward of about twice its work.
   state.counters["GFLOP/s"] =
       benchmark::Counter(3e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["peak_RSS_MB"] = peak_rss_mb();
 }
 BENCHMARK(BM_mdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+
+// ComMDM (split 8, in_both_out_cur, 2 block layers) on the full-size prior: train_commdm's step.
+void BM_commdm_train_step(benchmark::State& state) {
+  const int64_t B = state.range(0);
+  pm::Generator init(1), g(2), drop(3);
+  pm::nn::ComMdmConfig c;
+  pm::nn::ComMdm model(c, init);
+  model.set_generator(&drop);
+  model.train();
+  pm::nn::FlatParameters flat = pm::nn::flatten_parameters(*model.multi_person);
+  pm::nn::AdamW opt(flat, {});
+  const pm::Tensor x = pm::Tensor::randn(pm::Shape{B, kT + 1, kF}, g), other = pm::Tensor::randn(x.shape(), g),
+                   target = pm::Tensor::randn(x.shape(), g), text = pm::Tensor::randn(pm::Shape{B, 512}, g);
+  std::vector<int64_t> ts(B);
+  for (int64_t b = 0; b < B; ++b) ts[b] = (b * 37) % 1000;
+  const pm::IndexTensor t(pm::Shape{B}, ts);
+  auto step = [&] {
+    flat.zero_grad();
+    pm::Tensor loss = pm::mse_loss(model.forward_persons({x, other}, t, text, {}, {0})[0], target);
+    loss.backward();
+    opt.step();
+    return loss.item();
+  };
+  try {
+    // Before timing: only the block learns (the frozen prior's weights stay), and the loss is finite.
+    auto prior_weight = [&] {
+      for (const auto& [key, v] : model.state_dict())
+        if (key == "seqTransEncoder_start.layers.0.linear1.weight") return v.to_vector();
+      throw pm::Error("ComMDM step: no seqTransEncoder_start.layers.0.linear1.weight");
+    };
+    const std::vector<float> frozen = prior_weight();
+    PM_CHECK(std::isfinite(step()), "ComMDM step: non-finite loss");
+    PM_CHECK(prior_weight() == frozen, "ComMDM step: the frozen prior changed");
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  for (auto _ : state) benchmark::DoNotOptimize(step());
+  // Two persons' prior forwards (no backward), the block (2 layers of T+2 tokens, and the
+  // 2D -> D aggregation) forward and backward, and person 0's output_process forward and backward.
+  const double S = kT + 2, D = 512, FF = 1024;
+  const double block = B * (2 * (2 * S * D * 3 * D + 2 * S * D * D + 2 * 2 * S * D * FF + 2 * 2 * S * S * D) +
+                            2 * (S - 1) * 2 * D * D);
+  const double out = B * 2 * kT * D * kF;
+  const double flops = 2 * (forward_flops(B) - B * 2 * kT * kF * D) + 3 * (block + out);
+  state.counters["GFLOP/s"] = benchmark::Counter(1e-9 * flops, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["peak_RSS_MB"] = peak_rss_mb();
+}
+BENCHMARK(BM_commdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 
 }  // namespace
 

@@ -8,6 +8,7 @@ Each shape is timed two ways:
                  to the system BLAS, which on a stock install is the netlib reference: slow.
   impl "onednn": the same product through oneDNN (the mkldnn tensors of torch.utils.mkldnn), with the
                  weight reordered once up front as inference with to_mkldnn does. The peer worth beating.
+  impl "bf16":   F.linear on bf16 operands (what autocast runs), under the name of our BM_gemm_bf16.
 Not a test: it checks nothing about priormdm, it only times PyTorch.
 
 Usage: bench/torch_kernels.py [--threads 2] [--reps 3] [--min-time 0.5] [--filter REGEX] [--impl all]
@@ -57,6 +58,9 @@ def gemm_cases():
         xm, wm = x.to_mkldnn(), w.to_mkldnn()
         yield f"BM_sgemm/M:{m}/K:{k}/N:{n}", "torch", flops, lambda x=x, w=w: torch.nn.functional.linear(x, w)
         yield f"BM_sgemm/M:{m}/K:{k}/N:{n}", "onednn", flops, lambda xm=xm, wm=wm: mkldnn_linear(xm, wm)
+        # bf16 as autocast runs a linear: both operands bf16 (oneDNN; AMX or AVX512-BF16 where the CPU has them).
+        xb, wb = x.bfloat16(), w.bfloat16()
+        yield f"BM_gemm_bf16/M:{m}/K:{k}/N:{n}", "bf16", flops, lambda xb=xb, wb=wb: torch.nn.functional.linear(xb, wb)
         wt = w.t().contiguous()  # (K, N); oneDNN's linear reorders the weight anyway, so it has no nn variant
         yield f"BM_sgemm_nn/M:{m}/K:{k}/N:{n}", "torch", flops, lambda x=x, wt=wt: torch.mm(x, wt)
     b, m, k, n = 8, 197, 128, 197
@@ -76,7 +80,7 @@ def main():
     ap.add_argument("--reps", type=int, default=3, help="timing windows (best one reported)")
     ap.add_argument("--min-time", type=float, default=0.5, help="seconds per timing window")
     ap.add_argument("--filter", default=".")
-    ap.add_argument("--impl", choices=["torch", "onednn", "all"], default="all")
+    ap.add_argument("--impl", choices=["torch", "onednn", "bf16", "all"], default="all")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     with torch.no_grad():

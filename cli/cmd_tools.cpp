@@ -12,6 +12,7 @@
 #include "infer/denoise_file.h"
 #include "nn/checkpoint.h"
 #include "nn/commdm.h"
+#include "tensor/ops/matmul.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
 
@@ -45,6 +46,7 @@ void add_denoise(CLI::App& app) {
   cmd->add_option("--output", o->out, "OUT.h5 to write x0 [B,T,F] into (ComMDM: [B,1+T,F], frame 0 the canon "
                                       "prediction zero-padded)")->required();
   cmd->callback([o] {
+    const PrecisionScope precision;  // fp32 unless --precision bf16 was asked for
     infer::denoise_file(o->ckpt, o->in, o->out);
     std::printf("wrote %s\n", o->out.c_str());
   });

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "cli/commands.h"
+#include "tensor/ops/matmul.h"
 #include "tensor/parallel.h"
 
 int main(int argc, char** argv) {
@@ -18,6 +19,11 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "Worker threads for the kernels (default: all cores)")
       ->check(CLI::PositiveNumber)
       ->each([](const std::string& v) { pm::set_num_threads(std::stoi(v)); });
+  app.add_option("--precision", "Linear layers when sampling: fp32 (exact) or bf16 (AVX512-BF16, weights packed "
+                                "once; training and `denoise` stay fp32 unless asked)")
+      ->default_str("fp32")
+      ->check(CLI::IsMember({"fp32", "bf16"}))
+      ->each([](const std::string& v) { pm::set_inference_precision(pm::parse_precision(v)); });
   pm::cli::add_info(app);
   pm::cli::add_dataset(app);
   pm::cli::add_denoise(app);

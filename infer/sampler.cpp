@@ -98,6 +98,7 @@ Tensor sample(const GaussianDiffusion& diffusion, Denoiser& denoiser, const Shap
   if (opt.init.defined())
     PM_CHECK(opt.init.shape() == shape, "sample: expected an initial motion of shape ", shape, ", got ", opt.init.shape());
   NoGradGuard no_grad;
+  const PrecisionScope precision;  // bf16 linear layers, weights packed once, if the user chose them
   const int64_t B = shape[0], first = diffusion.num_steps() - 1 - opt.skip_steps;
   Tensor x = Tensor::randn(shape, *opt.gen);
   if (opt.init.defined() || opt.skip_steps > 0) {

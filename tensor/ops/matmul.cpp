@@ -9,9 +9,12 @@
 #include "tensor/ops/matmul.h"
 
 #include <algorithm>
+#include <unordered_map>
 
 #include "tensor/autograd.h"
+#include "tensor/check.h"
 #include "tensor/kernels/gemm.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
 
@@ -93,6 +96,65 @@ void gemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t 
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
+// Inference precision (see matmul.h).
+
+namespace {
+Precision g_precision = Precision::kFp32;
+}  // namespace
+
+struct PrecisionScope::Cache {
+  struct Entry {
+    Tensor weight;  // held, so its storage outlives the pack
+    std::unique_ptr<kernels::PackedBf16> packed;
+  };
+  std::unordered_map<const float*, Entry> packs;
+};
+
+namespace {
+thread_local PrecisionScope::Cache* t_cache = nullptr;
+
+// The bf16 pack of w when a bf16 scope is open on this thread, else null. Small weights (the
+// 4-wide canon head, the 8-wide text projections of tiny models) stay fp32: packing would not pay.
+const kernels::PackedBf16* bf16_weight(const Tensor& w) {
+  if (t_cache == nullptr || w.size(0) < 16 || w.size(1) < 16) return nullptr;
+  auto it = t_cache->packs.find(w.data());
+  if (it != t_cache->packs.end() && it->second.packed->N() == w.size(0) && it->second.packed->K() == w.size(1))
+    return it->second.packed.get();
+  auto packed = std::make_unique<kernels::PackedBf16>(w.data(), w.size(0), w.size(1), w.size(1));
+  const kernels::PackedBf16* p = packed.get();
+  t_cache->packs[w.data()] = {w, std::move(packed)};
+  return p;
+}
+}  // namespace
+
+Precision parse_precision(const std::string& name) {
+  if (name == "fp32") return Precision::kFp32;
+  if (name == "bf16") return Precision::kBf16;
+  throw Error("unknown precision '" + name + "': expected fp32 or bf16");
+}
+
+const char* precision_name(Precision p) { return p == Precision::kBf16 ? "bf16" : "fp32"; }
+
+void set_inference_precision(Precision p) {
+  PM_CHECK(p == Precision::kFp32 || kernels::bf16_supported(),
+           "bf16 inference needs AVX512-BF16, which this CPU does not have (cpuid); use fp32");
+  g_precision = p;
+}
+
+Precision inference_precision() { return g_precision; }
+
+PrecisionScope::PrecisionScope() {
+  if (g_precision == Precision::kBf16 && t_cache == nullptr) {
+    cache_ = std::make_unique<Cache>();
+    t_cache = cache_.get();
+  }
+}
+
+PrecisionScope::~PrecisionScope() {
+  if (cache_) t_cache = nullptr;
+}
+
+// ---------------------------------------------------------------------------------------------
 // linear: y (N, O) = x (N, I) · wᵀ + b, with w (O, I).
 
 Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
@@ -108,11 +170,14 @@ Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
   Shape y_shape = x_shape;
   y_shape[y_shape.ndim() - 1] = O;
   Tensor y = Tensor::empty(y_shape);  // (N, O)
-  gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
+  const bool rec = needs_record({&x, &w, &b});
+  if (const kernels::PackedBf16* packed = rec ? nullptr : bf16_weight(w))
+    kernels::gemm_bf16(N, x.data(), I, *packed, 0.0f, y.data(), O);
+  else
+    gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
   if (b.defined()) kernels::add_bias(y.data(), b.data(), N, O);
 
   // d_x reads w and d_w reads x: keep each only if the other side is trainable.
-  const bool rec = needs_record({&x, &w, &b});
   const Tensor w_saved = rec && x.requires_grad() ? w.detach() : Tensor();
   const Tensor x_saved = rec && w.requires_grad() ? x.detach() : Tensor();
   record(y, {&x, &w, &b}, "linear", [x_saved, w_saved, x_shape, N, I, O](const Tensor& d_y, Grads& g) {

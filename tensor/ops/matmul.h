@@ -2,10 +2,43 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
+#include <string>
 
 #include "tensor/tensor.h"
 
 namespace pm {
+
+// Inference precision of linear(). kFp32 is the exact path. kBf16 runs the linear layers of a
+// forward that records no autograd graph on the bf16 kernel (tensor/kernels/gemm_bf16.h): the
+// weights rounded to bf16 and packed once, the activations rounded as they are read, fp32
+// accumulation; everything else (attention products, norms, softmax, GELU, the residual stream)
+// stays fp32. It takes effect inside a PrecisionScope, which the samplers open (infer/sampler.h);
+// training and the parity harness never open one.
+enum class Precision { kFp32, kBf16 };
+// "fp32" / "bf16", or throws listing both.
+Precision parse_precision(const std::string& name);
+const char* precision_name(Precision p);
+// The process-wide choice the samplers read (kFp32 unless set). Setting kBf16 on a CPU without
+// AVX512-BF16 throws, saying so.
+void set_inference_precision(Precision p);
+Precision inference_precision();
+
+// While alive on this thread and the inference precision is kBf16: linear() without autograd
+// uses bf16 with each weight packed on first use and reused until the scope ends (the scope
+// holds the weights, so their storage cannot be freed and reused under it). Nested scopes share
+// the outer one's packs. Weights must not change while a scope is open.
+class PrecisionScope {
+ public:
+  PrecisionScope();
+  ~PrecisionScope();
+  PrecisionScope(const PrecisionScope&) = delete;
+  PrecisionScope& operator=(const PrecisionScope&) = delete;
+  struct Cache;
+
+ private:
+  std::unique_ptr<Cache> cache_;  // null when fp32 or nested
+};
 
 // x (..., in) · wᵀ + b with PyTorch's weight layout w (out, in), b (out) or undefined.
 Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b = Tensor());

@@ -18,6 +18,7 @@
 #include "nn/layers.h"
 #include "nn/mdm.h"
 #include "tensor/hdf5.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "tensor/ops.h"
 
 namespace pm {
@@ -150,14 +151,74 @@ TEST_F(Parity, TransformerEncoderLayer) {
   }
 }
 
-TEST_F(Parity, Mdm) {
+// The MDM fixture's forward and every gradient (also run inside a bf16 scope below).
+void check_mdm(const h5::File& f, Generator& init) {
+  Case c(f, "mdm");
+  nn::Mdm m(nn::MdmConfig::from_json(c.config), init);
+  Tensor x = c.input("x_t", true);
+  IndexTensor t = f.read_int64(c.path("inputs/t"));
+  Tensor text = c.input("text_embedding", true);
+  h5::ByteArray u = f.read_uint8(c.path("inputs/uncond"));
+  c.check(m, [&] { return m.forward(x, t, text, u.values); }, {{"x_t", x}, {"text_embedding", text}});
+}
+
+TEST_F(Parity, Mdm) { check_mdm(file(), init_); }
+
+// The bf16 inference path's gate (step 8): x0 within 1e-2 (normwise, max-relative as the fp32
+// checks) of PyTorch's fp32 output on the MDM and ComMDM fixtures, under a bf16 PrecisionScope with
+// autograd off. bf16 operands carry 2⁻⁸ relative rounding, so several layers of it land near 1e-3;
+// the test also requires the error to be above fp32's 1e-5, so the bf16 kernel really ran.
+class ParityBf16 : public Parity {
+ protected:
+  void SetUp() override {
+    if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+    Parity::SetUp();
+    set_inference_precision(Precision::kBf16);
+  }
+  void TearDown() override { set_inference_precision(Precision::kFp32); }
+};
+
+TEST_F(ParityBf16, MdmX0WithinOnePercentOfFp32) {
   Case c(file(), "mdm");
   nn::Mdm m(nn::MdmConfig::from_json(c.config), init_);
-  Tensor x = c.input("x_t", true);
+  m.load_state_dict(c.params(), nn::Mdm::regenerable_keys());
+  m.eval();
   IndexTensor t = file().read_int64(c.path("inputs/t"));
-  Tensor text = c.input("text_embedding", true);
   h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
-  c.check(m, [&] { return m.forward(x, t, text, u.values); }, {{"x_t", x}, {"text_embedding", text}});
+  NoGradGuard no_grad;
+  const Tensor fp32 = m.forward(c.input("x_t"), t, c.input("text_embedding"), u.values);
+  EXPECT_LT(normwise_error(fp32, c.output()), kForwardTol) << "outside a scope linear() stays fp32";
+  const PrecisionScope bf16;
+  const Tensor y = m.forward(c.input("x_t"), t, c.input("text_embedding"), u.values);
+  const double err = normwise_error(y, c.output());
+  EXPECT_LT(err, 1e-2);
+  EXPECT_GT(err, 1e-5);
+  EXPECT_EQ(m.forward(c.input("x_t"), t, c.input("text_embedding"), u.values).to_vector(), y.to_vector())
+      << "the packed weights are reused bit for bit";
+}
+
+TEST_F(ParityBf16, ComMdmX0WithinOnePercentOfFp32) {
+  for (const char* name : {"commdm", "commdm_other_cond"}) {
+    Case c(file(), name);
+    nn::ComMdm m(nn::ComMdmConfig::from_json(c.config), init_);
+    m.load_state_dict(c.params(), nn::Mdm::regenerable_keys());
+    m.eval();
+    IndexTensor t = file().read_int64(c.path("inputs/t"));
+    h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
+    NoGradGuard no_grad;
+    const PrecisionScope bf16;
+    const Tensor y = concat(m.forward_persons({c.input("x_t"), c.input("other_x_t")}, t, c.input("text_embedding"), u.values), 0);
+    const double err = normwise_error(y, c.output());
+    EXPECT_LT(err, 1e-2) << name;
+    EXPECT_GT(err, 1e-5) << name;
+  }
+}
+
+TEST_F(ParityBf16, AutogradForwardsStayExactInsideTheScope) {
+  // Training (and spatial guidance's graph) never runs on bf16: a forward that records a graph is
+  // fp32, to the fp32 tolerances.
+  const PrecisionScope bf16;
+  check_mdm(file(), init_);
 }
 
 // ComMDM: both persons' x0 stacked along the batch (person 0 first), gradients for the block and

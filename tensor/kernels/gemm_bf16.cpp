@@ -1,0 +1,196 @@
+// See gemm_bf16.h. The kernel functions carry their own target (AVX512F/BW/BF16), so this file
+// builds for any x86-64 target and runs them only after bf16_supported() said yes.
+#include "tensor/kernels/gemm_bf16.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <vector>
+
+#include "tensor/check.h"
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define PM_BF16_X86 1
+#endif
+
+namespace pm::kernels {
+
+namespace {
+
+constexpr int64_t kPanel = 32;  // columns per packed panel: two 16-lane fp32 accumulators
+constexpr int kMR = 12;         // rows per register tile: 24 accumulators, as the fp32 kernel
+constexpr int64_t kRowGroup = 16 * kMR, kPanelGroup = 4;  // one job: 192 rows × 128 columns
+constexpr double kParallelFlops = 1 << 20;
+
+int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
+
+void* aligned(size_t bytes) {
+  void* p = std::aligned_alloc(64, (bytes + 63) / 64 * 64);
+  PM_CHECK(p != nullptr, "bf16 GEMM: could not allocate ", bytes, " bytes");
+  return p;
+}
+
+// A rounded to bf16, row-major in k pairs (one uint32 per pair, the lower k in the low half),
+// rows padded to the tile, K to even. Grows only, so steady-state calls allocate nothing.
+struct ABuffer {
+  ~ABuffer() { std::free(p); }
+  uint32_t* get(int64_t n) {
+    if (n > cap) {
+      std::free(p);
+      p = static_cast<uint32_t*>(aligned(static_cast<size_t>(n) * 4));
+      cap = n;
+    }
+    return p;
+  }
+  uint32_t* p = nullptr;
+  int64_t cap = 0;
+};
+thread_local ABuffer tls_a;
+
+#if PM_BF16_X86
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512bf16")
+
+// One row of A to bf16 pairs: k2 dwords from K floats (an odd K ends in a zero).
+void convert_row(const float* a, int64_t K, uint32_t* out) {
+  int64_t k = 0;
+  for (; k + 32 <= K; k += 32) {
+    const __m512bh v = _mm512_cvtne2ps_pbh(_mm512_loadu_ps(a + k + 16), _mm512_loadu_ps(a + k));
+    _mm512_storeu_si512(out + k / 2, reinterpret_cast<const __m512i&>(v));
+  }
+  for (; k < K; k += 2) {
+    const uint32_t lo = to_bf16(a[k]), hi = k + 1 < K ? to_bf16(a[k + 1]) : 0;
+    out[k / 2] = lo | (hi << 16);
+  }
+}
+
+// acc (12 rows × 32 columns) = Σ_kk a_i[kk] · b[kk]: a_i the rows' bf16 pairs (row stride k2
+// dwords), b one packed panel. Stores `rows` rows, the first `cols` columns, beta·C added.
+void tile(int64_t k2, const uint32_t* __restrict a, int64_t lda2, const uint16_t* __restrict b, float beta,
+          float* __restrict c, int64_t ldc, int64_t rows, int64_t cols) {
+  __m512 acc[kMR][2];
+#pragma GCC unroll 12
+  for (int i = 0; i < kMR; ++i) acc[i][0] = acc[i][1] = _mm512_setzero_ps();
+  for (int64_t kk = 0; kk < k2; ++kk) {
+    const __m512i b0 = _mm512_load_si512(b + kk * 2 * kPanel), b1 = _mm512_load_si512(b + kk * 2 * kPanel + 32);
+#pragma GCC unroll 12
+    for (int i = 0; i < kMR; ++i) {
+      const __m512i ai = _mm512_set1_epi32(static_cast<int>(a[i * lda2 + kk]));
+      acc[i][0] = _mm512_dpbf16_ps(acc[i][0], reinterpret_cast<const __m512bh&>(ai), reinterpret_cast<const __m512bh&>(b0));
+      acc[i][1] = _mm512_dpbf16_ps(acc[i][1], reinterpret_cast<const __m512bh&>(ai), reinterpret_cast<const __m512bh&>(b1));
+    }
+  }
+  const __mmask16 m0 = cols >= 16 ? 0xFFFF : static_cast<__mmask16>((1u << cols) - 1);
+  const __mmask16 m1 = cols >= 32 ? 0xFFFF : cols <= 16 ? 0 : static_cast<__mmask16>((1u << (cols - 16)) - 1);
+  const __m512 vb = _mm512_set1_ps(beta);
+  for (int64_t i = 0; i < rows; ++i) {
+    float* ci = c + i * ldc;
+    __m512 r0 = acc[i][0], r1 = acc[i][1];
+    if (beta != 0.0f) {
+      r0 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m0, ci), r0);
+      r1 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m1, ci + 16), r1);
+    }
+    _mm512_mask_storeu_ps(ci, m0, r0);
+    _mm512_mask_storeu_ps(ci + 16, m1, r1);
+  }
+}
+
+#pragma GCC pop_options
+#endif
+
+}  // namespace
+
+uint16_t to_bf16(float x) {
+  uint32_t u;
+  std::memcpy(&u, &x, 4);
+  if (std::isnan(x)) return static_cast<uint16_t>((u >> 16) | 0x40);  // quiet, sign kept
+  u += 0x7FFF + ((u >> 16) & 1);  // round to nearest, ties to even
+  return static_cast<uint16_t>(u >> 16);
+}
+
+float from_bf16(uint16_t b) {
+  const uint32_t u = static_cast<uint32_t>(b) << 16;
+  float x;
+  std::memcpy(&x, &u, 4);
+  return x;
+}
+
+bool bf16_supported() {
+#if PM_BF16_X86
+  static const bool ok = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+                         __builtin_cpu_supports("avx512bf16");
+  return ok;
+#else
+  return false;
+#endif
+}
+
+PackedBf16::PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw) : n_(N), k_(K), data_(nullptr, std::free) {
+  PM_CHECK(N > 0 && K > 0 && ldw >= K, "PackedBf16: expected a weight N x K with N, K > 0 and ldw >= K, got N=", N,
+           " K=", K, " ldw=", ldw);
+  const int64_t np = ceil_div(N, kPanel), k2 = ceil_div(K, 2);
+  const int64_t n = np * k2 * 2 * kPanel;
+  data_.reset(static_cast<uint16_t*>(aligned(static_cast<size_t>(n) * 2)));
+  uint16_t* d = data_.get();
+  for (int64_t p = 0; p < np; ++p)
+    for (int64_t kk = 0; kk < k2; ++kk)
+      for (int64_t j = 0; j < kPanel; ++j)
+        for (int64_t h = 0; h < 2; ++h) {
+          const int64_t col = p * kPanel + j, k = 2 * kk + h;
+          d[((p * k2 + kk) * kPanel + j) * 2 + h] = col < N && k < K ? to_bf16(W[col * ldw + k]) : 0;
+        }
+}
+
+int64_t PackedBf16::bytes() const { return ceil_div(n_, kPanel) * ceil_div(k_, 2) * 2 * kPanel * 2; }
+
+void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc) {
+  const int64_t N = W.N(), K = W.K();
+  PM_CHECK(bf16_supported(), "gemm_bf16: this CPU has no AVX512-BF16; use the fp32 path");
+  PM_CHECK(M >= 0 && lda >= K && ldc >= N, "gemm_bf16: expected M >= 0, lda >= ", K, ", ldc >= ", N, "; got M=", M,
+           " lda=", lda, " ldc=", ldc);
+  if (M == 0) return;
+#if PM_BF16_X86
+  const int64_t k2 = ceil_div(K, 2), mp = ceil_div(M, kMR), np = ceil_div(N, kPanel);
+  uint32_t* a = tls_a.get(mp * kMR * k2);
+  const bool parallel = !omp_in_parallel() && 2.0 * static_cast<double>(M) * N * K >= kParallelFlops;
+  const int nth = parallel ? omp_get_max_threads() : 1;
+#pragma omp parallel for num_threads(nth) schedule(static)
+  for (int64_t i = 0; i < mp * kMR; ++i) {
+    if (i < M)
+      convert_row(A + i * lda, K, a + i * k2);
+    else
+      std::memset(a + i * k2, 0, static_cast<size_t>(k2) * 4);
+  }
+  const int64_t row_groups = ceil_div(mp * kMR, kRowGroup), panel_groups = ceil_div(np, kPanelGroup);
+  // Each job writes its own rectangle of C with whole-K sums: who runs it never changes its bits.
+#pragma omp parallel for num_threads(nth) schedule(dynamic, 1) collapse(2)
+  for (int64_t g = 0; g < row_groups; ++g)
+    for (int64_t h = 0; h < panel_groups; ++h) {
+      const int64_t r_end = std::min(mp, (g + 1) * (kRowGroup / kMR)), q_end = std::min(np, (h + 1) * kPanelGroup);
+      for (int64_t q = h * kPanelGroup; q < q_end; ++q)
+        for (int64_t r = g * (kRowGroup / kMR); r < r_end; ++r)
+          tile(k2, a + r * kMR * k2, k2, W.data() + q * k2 * 2 * kPanel, beta, C + r * kMR * ldc + q * kPanel, ldc,
+               std::min<int64_t>(kMR, M - r * kMR), std::min(kPanel, N - q * kPanel));
+    }
+#else
+  (void)A, (void)beta, (void)C;
+#endif
+}
+
+void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* W, int64_t ldw,
+                   float beta, float* C, int64_t ldc) {
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = 0; j < N; ++j) {
+      double s = 0;
+      for (int64_t k = 0; k < K; ++k)
+        s += static_cast<double>(from_bf16(to_bf16(A[i * lda + k]))) * from_bf16(to_bf16(W[j * ldw + k]));
+      float& c = C[i * ldc + j];
+      c = static_cast<float>(s + (beta == 0.0f ? 0.0 : static_cast<double>(beta) * c));
+    }
+}
+
+}  // namespace pm::kernels

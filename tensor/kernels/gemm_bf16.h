@@ -1,0 +1,47 @@
+// bf16 GEMM for inference: C = A · Wᵀ (+ beta·C) with the weight W (N×K, the linear-layer layout)
+// packed once into bf16 column panels and the activations A (M×K fp32) rounded to bf16 as they
+// are packed; products accumulate in fp32. On AVX512-BF16 (vdpbf16ps: 32 multiply-adds per
+// instruction, twice fp32 FMA's) where the CPU has it; there is no AMX path yet. Callers check
+// bf16_supported() and keep the fp32 sgemm otherwise.
+//
+// Rounding: fp32 -> bf16 is round-to-nearest-even (as _mm512_cvtne2ps_pbh and PyTorch's autocast);
+// each vdpbf16ps adds a pair of exact bf16 products to the fp32 accumulator. Every element of C is
+// one thread's whole-K sum in a fixed order, so the bits do not depend on the thread count.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+
+namespace pm::kernels {
+
+// The CPU can run the bf16 kernel (AVX512F + AVX512BW + AVX512-BF16, asked of cpuid at run time).
+bool bf16_supported();
+
+// W (N×K, row stride ldw ≥ K) rounded to bf16 and packed: 32-column panels, k in pairs, each pair
+// of one column adjacent (vdpbf16ps's operand); K padded to even and N to 32 with zeros.
+class PackedBf16 {
+ public:
+  PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw);
+  int64_t N() const { return n_; }
+  int64_t K() const { return k_; }
+  const uint16_t* data() const { return data_.get(); }
+  int64_t bytes() const;
+
+ private:
+  int64_t n_, k_;
+  std::unique_ptr<uint16_t[], void (*)(void*)> data_;
+};
+
+// C (M×N, ldc ≥ N) = A (M×K, lda ≥ K) · Wᵀ + beta·C (beta == 0: C is not read). Requires
+// bf16_supported(); throws otherwise.
+void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc);
+
+// Scalar reference: A and W rounded to bf16 the same way, products summed in double. For tests.
+void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* W, int64_t ldw,
+                   float beta, float* C, int64_t ldc);
+
+// fp32 -> bf16 bits, round to nearest even (NaN stays NaN).
+uint16_t to_bf16(float x);
+float from_bf16(uint16_t b);
+
+}  // namespace pm::kernels

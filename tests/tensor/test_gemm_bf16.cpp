@@ -1,0 +1,117 @@
+// The bf16 GEMM (tensor/kernels/gemm_bf16.cpp): bf16 rounding against its definition, and the
+// kernel against the scalar reference that rounds the same operands and sums in double. Both
+// compute exact bf16 products; they differ only by fp32 versus double accumulation, so the
+// tolerance is K·2⁻²⁴·Σ|a·w| per element (bounded here by 1e-5 relative to the row's Σ|a·w|).
+// Also: every edge (M, N not multiples of the tile, odd K, strides, beta), 1 vs 2 threads bit for
+// bit, and the error of bf16 against fp32 (what the inference path gives away).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "tensor/kernels/gemm.h"
+#include "tensor/check.h"
+#include "tensor/kernels/gemm_bf16.h"
+#include "tensor/parallel.h"
+#include "tensor/random.h"
+
+namespace pm::kernels {
+namespace {
+
+std::vector<float> randn(int64_t n, uint64_t seed) {
+  std::vector<float> v(static_cast<size_t>(n));
+  Generator g(seed);
+  g.normal(v.data(), n);
+  return v;
+}
+
+TEST(Bf16, RoundsToNearestEven) {
+  EXPECT_EQ(to_bf16(1.0f), 0x3F80);
+  EXPECT_EQ(from_bf16(to_bf16(1.0f)), 1.0f);
+  // 1 + 2⁻⁸ is halfway between 1 and 1 + 2⁻⁷: ties go to the even mantissa (1).
+  EXPECT_EQ(from_bf16(to_bf16(1.0f + 0x1p-8f)), 1.0f);
+  // 1 + 3·2⁻⁸ is halfway between 1 + 2⁻⁷ and 1 + 2⁻⁶: to the even one, 1 + 2⁻⁶.
+  EXPECT_EQ(from_bf16(to_bf16(1.0f + 3 * 0x1p-8f)), 1.0f + 0x1p-6f);
+  EXPECT_EQ(from_bf16(to_bf16(1.0f + 0x1p-8f + 0x1p-20f)), 1.0f + 0x1p-7f);  // above halfway: up
+  EXPECT_EQ(from_bf16(to_bf16(-2.5f)), -2.5f);
+  EXPECT_TRUE(std::isnan(from_bf16(to_bf16(NAN))));
+  EXPECT_EQ(from_bf16(to_bf16(INFINITY)), INFINITY);
+  // 8 significant bits: the rounding error is at most half a unit in the last place, 2⁻⁸ relative.
+  for (float x : randn(1000, 1)) EXPECT_LE(std::abs(from_bf16(to_bf16(x)) - x), std::abs(x) * 0x1p-8f);
+}
+
+struct Shape3 {
+  int64_t M, N, K, pad;
+  float beta;
+};
+
+TEST(GemmBf16, MatchesTheReferenceOnEveryEdge) {
+  if (!bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  for (const Shape3 s : {Shape3{1, 1, 1, 0, 0}, Shape3{12, 32, 2, 0, 0}, Shape3{13, 33, 3, 0, 0},
+                         Shape3{5, 263, 512, 3, 0}, Shape3{394, 1024, 512, 0, 0}, Shape3{25, 70, 31, 7, 0.5f},
+                         Shape3{200, 48, 1024, 1, 1.0f}, Shape3{193, 130, 65, 0, -2.0f}}) {
+    const int64_t lda = s.K + s.pad, ldc = s.N + s.pad;
+    const std::vector<float> A = randn(s.M * lda, 2), W = randn(s.N * s.K, 3), C0 = randn(s.M * ldc, 4);
+    std::vector<float> got = C0, want = C0;
+    const PackedBf16 pw(W.data(), s.N, s.K, s.K);
+    gemm_bf16(s.M, A.data(), lda, pw, s.beta, got.data(), ldc);
+    gemm_bf16_ref(s.M, s.N, s.K, A.data(), lda, W.data(), s.K, s.beta, want.data(), ldc);
+    for (int64_t i = 0; i < s.M; ++i) {
+      double scale = 0;  // Σ|a·w| over the row's products, the size of the accumulated rounding
+      for (int64_t k = 0; k < s.K; ++k) scale += std::abs(A[i * lda + k]) * 3.0;  // |w| ≲ 3 (normal draws)
+      for (int64_t j = 0; j < ldc; ++j) {
+        const float c0 = C0[i * ldc + j];
+        if (j >= s.N) {
+          ASSERT_EQ(got[i * ldc + j], c0) << "the padding of C is not written";
+          continue;
+        }
+        ASSERT_NEAR(got[i * ldc + j], want[i * ldc + j], 1e-5 * (scale + std::abs(s.beta * c0)) + 1e-30)
+            << "M=" << s.M << " N=" << s.N << " K=" << s.K << " at " << i << "," << j;
+      }
+    }
+  }
+}
+
+TEST(GemmBf16, SameBitsWithOneOrTwoThreads) {
+  if (!bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  const int64_t M = 394, N = 1024, K = 512;
+  const std::vector<float> A = randn(M * K, 5), W = randn(N * K, 6);
+  const PackedBf16 pw(W.data(), N, K, K);
+  std::vector<float> one(static_cast<size_t>(M * N)), two(one.size());
+  const int saved = num_threads();
+  set_num_threads(1);
+  gemm_bf16(M, A.data(), K, pw, 0.0f, one.data(), N);
+  set_num_threads(2);
+  gemm_bf16(M, A.data(), K, pw, 0.0f, two.data(), N);
+  set_num_threads(saved);
+  EXPECT_EQ(one, two);
+}
+
+TEST(GemmBf16, ErrorAgainstFp32IsThatOfBf16Operands) {
+  // What the inference path gives away: each operand carries a relative error up to 2⁻⁸ (uniform
+  // in effect, RMS 2⁻⁸/√3), so each product about √2 times that, in random directions: normwise
+  // about 0.3 % on random data (checked here below 1 % and above 0.01 %).
+  if (!bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  const int64_t M = 64, N = 256, K = 512;
+  const std::vector<float> A = randn(M * K, 7), W = randn(N * K, 8);
+  std::vector<float> fp32(static_cast<size_t>(M * N)), bf(fp32.size());
+  sgemm(false, true, M, N, K, 1.0f, A.data(), K, W.data(), K, 0.0f, fp32.data(), N);
+  gemm_bf16(M, A.data(), K, PackedBf16(W.data(), N, K, K), 0.0f, bf.data(), N);
+  double err = 0, ref = 0;
+  for (size_t i = 0; i < fp32.size(); ++i) err += (bf[i] - fp32[i]) * (bf[i] - fp32[i]), ref += fp32[i] * fp32[i];
+  EXPECT_LT(std::sqrt(err / ref), 1e-2);
+  EXPECT_GT(std::sqrt(err / ref), 1e-4) << "bf16 rounding must show: the kernel is not secretly fp32";
+}
+
+TEST(GemmBf16, BadArgumentsFailClearly) {
+  EXPECT_THROW(PackedBf16(nullptr, 0, 4, 4), Error);
+  const std::vector<float> W = randn(8 * 4, 9);
+  const PackedBf16 pw(W.data(), 8, 4, 4);
+  std::vector<float> A(4 * 4), C(4 * 8);
+  if (bf16_supported()) {
+    EXPECT_THROW(gemm_bf16(4, A.data(), 3, pw, 0.0f, C.data(), 8), Error);
+  }
+}
+
+}  // namespace
+}  // namespace pm::kernels
