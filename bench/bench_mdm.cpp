@@ -77,6 +77,14 @@ void BM_mdm_forward(benchmark::State& state) {
     return;
   }
   pm::NoGradGuard no_grad;
+  // As a sampler runs it: inside a PrecisionScope (fp32 here), each weight packed on the first
+  // forward (untimed) and reused; the bits are those of the unpacked forward, checked.
+  const pm::Tensor plain = s.model.forward(s.x, s.t, s.text, s.uncond);
+  const pm::PrecisionScope scope;
+  if (s.model.forward(s.x, s.t, s.text, s.uncond).to_vector() != plain.to_vector()) {
+    state.SkipWithError("MDM forward: packed weights changed the bits");
+    return;
+  }
   for (auto _ : state) benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data());
   state.counters["GFLOP/s"] =
       benchmark::Counter(1e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);

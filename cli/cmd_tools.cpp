@@ -45,8 +45,11 @@ void add_denoise(CLI::App& app) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--output", o->out, "OUT.h5 to write x0 [B,T,F] into (ComMDM: [B,1+T,F], frame 0 the canon "
                                       "prediction zero-padded)")->required();
-  cmd->callback([o] {
-    const PrecisionScope precision;  // fp32 unless --precision bf16 was asked for
+  cmd->callback([o, cmd] {
+    // The parity harness is fp32 unless --precision was given on this command line.
+    const CLI::Option* asked = cmd->get_parent()->get_option_no_throw("--precision");
+    if (asked == nullptr || asked->count() == 0) set_inference_precision(Precision::kFp32);
+    const PrecisionScope precision;
     infer::denoise_file(o->ckpt, o->in, o->out);
     std::printf("wrote %s\n", o->out.c_str());
   });

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "cli/commands.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "tensor/ops/matmul.h"
 #include "tensor/parallel.h"
 
@@ -19,9 +20,13 @@ int main(int argc, char** argv) {
   app.add_option("--threads", threads, "Worker threads for the kernels (default: all cores)")
       ->check(CLI::PositiveNumber)
       ->each([](const std::string& v) { pm::set_num_threads(std::stoi(v)); });
-  app.add_option("--precision", "Linear layers when sampling: fp32 (exact) or bf16 (AVX512-BF16, weights packed "
-                                "once; training and `denoise` stay fp32 unless asked)")
-      ->default_str("fp32")
+  // bf16 is the default where the CPU has AVX512-BF16: it passed its gates (x0 within 1e-2 of
+  // PyTorch fp32 on the parity fixtures; the built-in prior's accuracy and FID within seed noise,
+  // bench/NOTES.md). --precision fp32 is the exact path.
+  if (pm::kernels::bf16_supported()) pm::set_inference_precision(pm::Precision::kBf16);
+  app.add_option("--precision", "Linear layers when sampling: bf16 (AVX512-BF16, weights packed once; the default "
+                                "where the CPU has it) or fp32 (exact). Training and `denoise` stay fp32 unless asked")
+      ->default_str(pm::kernels::bf16_supported() ? "bf16" : "fp32")
       ->check(CLI::IsMember({"fp32", "bf16"}))
       ->each([](const std::string& v) { pm::set_inference_precision(pm::parse_precision(v)); });
   pm::cli::add_info(app);

@@ -74,6 +74,8 @@ struct Problem {
   float beta;
   float* C;
   int64_t ldc;
+  // op(B) already packed (PackedWeight): panel q's K block at k0 is packed_b + q·K·NR + k0·NR.
+  const float* packed_b = nullptr;
 };
 
 // The blocking of one GEMM. It depends on the shape alone (never on threads), and the K blocks in
@@ -334,11 +336,12 @@ void run_gemm(const Problem& p, const Blocking& bk, float* bbuf, float* abuf) {
     const int64_t nc = std::min(bk.nc, p.N - jc);
     const int64_t np = ceil_div(nc, kNR);
     const int64_t ncp = np * kNR;
-    for (int64_t pb = 0; pb < bk.nkb; ++pb) {
-      const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
-      for (int64_t q = 0; q < np; ++q)
-        pack_b_panel(p, jc + q * kNR, std::min<int64_t>(kNR, nc - q * kNR), k0, kl, bbuf + k0 * ncp + q * kl * kNR);
-    }
+    if (!p.packed_b)
+      for (int64_t pb = 0; pb < bk.nkb; ++pb) {
+        const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
+        for (int64_t q = 0; q < np; ++q)
+          pack_b_panel(p, jc + q * kNR, std::min<int64_t>(kNR, nc - q * kNR), k0, kl, bbuf + k0 * ncp + q * kl * kNR);
+      }
     for (int64_t ic = 0; ic < p.M; ic += bk.mc) {
       const int64_t mc = std::min(bk.mc, p.M - ic);
       const int64_t mp = ceil_div(mc, kMR);
@@ -347,14 +350,14 @@ void run_gemm(const Problem& p, const Blocking& bk, float* bbuf, float* abuf) {
         pack_a(p, ic, mc, k0, kl, 0, mp, abuf);
         // The first K block brings in beta·C; later ones add onto what is there.
         const float beta = pb == 0 ? p.beta : 1.0f;
-        const float* bb = bbuf + k0 * ncp;
         // Column panel outer: its B micro-panel stays in L1 while the A block streams past it.
         for (int64_t q = 0; q < np; ++q) {
           const int64_t cols = std::min<int64_t>(kNR, nc - q * kNR);
+          const float* bq = p.packed_b ? p.packed_b + (jc / kNR + q) * p.K * kNR + k0 * kNR : bbuf + k0 * ncp + q * kl * kNR;
           for (int64_t r = 0; r < mp; ++r) {
             const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
-            tile(kl, abuf + r * kl * kMR, bb + q * kl * kNR, p.alpha, beta,
-                 p.C + (ic + r * kMR) * p.ldc + jc + q * kNR, p.ldc, rows, cols);
+            tile(kl, abuf + r * kl * kMR, bq, p.alpha, beta, p.C + (ic + r * kMR) * p.ldc + jc + q * kNR, p.ldc, rows,
+                 cols);
           }
         }
       }
@@ -367,8 +370,9 @@ Problem sub_problem(const Problem& p, int64_t i0, int64_t m, int64_t j0, int64_t
   Problem s = p;
   s.M = m, s.N = n;
   s.A = p.trans_a ? p.A + i0 : p.A + i0 * p.lda;
-  s.B = p.trans_b ? p.B + j0 * p.ldb : p.B + j0;
+  if (p.B) s.B = p.trans_b ? p.B + j0 * p.ldb : p.B + j0;
   s.C = p.C + i0 * p.ldc + j0;
+  if (p.packed_b) s.packed_b = p.packed_b + j0 / kNR * p.K * kNR;  // j0 is on a panel boundary
   return s;
 }
 
@@ -413,6 +417,8 @@ int team_size(double flops) {
   return omp_get_max_threads();
 }
 
+void run_batch(int64_t batch, const Problem& base, int64_t stride_a, int64_t stride_b, int64_t stride_c);
+
 }  // namespace
 
 int64_t sgemm_k_block(int64_t K) { return make_blocking(1, 1, K).kc; }
@@ -428,11 +434,44 @@ void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t
   check_args("sgemm", trans_a, trans_b, M, N, K, lda, ldb, ldc);
   PM_CHECK(batch >= 0, "sgemm_batched: expected batch >= 0, got ", batch);
   if (batch == 0 || M == 0 || N == 0) return;
+  run_batch(batch, Problem{trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc}, stride_a, stride_b, stride_c);
+}
+
+PackedWeight::PackedWeight(const float* W, int64_t N, int64_t K, int64_t ldw) : n_(N), k_(K), data_(nullptr, std::free) {
+  PM_CHECK(N > 0 && K > 0 && ldw >= K, "PackedWeight: expected a weight N x K with N, K > 0 and ldw >= K, got N=", N,
+           " K=", K, " ldw=", ldw);
+  const int64_t np = ceil_div(N, kNR), kc = make_blocking(1, 1, K).kc;
+  const size_t bytes = static_cast<size_t>(round_up(np * K * kNR, 16)) * sizeof(float);
+  data_.reset(static_cast<float*>(std::aligned_alloc(64, bytes)));
+  PM_CHECK(data_ != nullptr, "PackedWeight: could not allocate ", bytes, " bytes");
+  const Problem p{false, true, 1, N, K, 1.0f, nullptr, K, W, ldw, 0.0f, nullptr, N};
+  for (int64_t q = 0; q < np; ++q)
+    for (int64_t k0 = 0; k0 < K; k0 += kc)
+      pack_b_panel(p, q * kNR, std::min<int64_t>(kNR, N - q * kNR), k0, std::min(kc, K - k0),
+                   data_.get() + q * K * kNR + k0 * kNR);
+}
+
+void sgemm_packed(int64_t M, const float* A, int64_t lda, const PackedWeight& W, float beta, float* C, int64_t ldc) {
+  const int64_t N = W.N(), K = W.K();
+  check_args("sgemm_packed", false, true, M, N, K, lda, K, ldc);
+  if (M == 0) return;
+  Problem p{false, true, M, N, K, 1.0f, A, lda, nullptr, K, beta, C, ldc};
+  p.packed_b = W.data();
+  run_batch(1, p, 0, 0, 0);
+}
+
+namespace {
+
+// The jobs of `batch` GEMMs like `base`, item b's operands offset by b·stride.
+void run_batch(int64_t batch, const Problem& base, int64_t stride_a, int64_t stride_b, int64_t stride_c) {
+  const int64_t M = base.M, N = base.N, K = base.K;
   auto problem = [&](int64_t b) {
-    return Problem{trans_a, trans_b, M,     N, K, alpha, A + b * stride_a, lda, B + b * stride_b, ldb,
-                   beta,    C + b * stride_c, ldc};
+    Problem p = base;
+    p.A += b * stride_a, p.C += b * stride_c;
+    if (p.B) p.B += b * stride_b;
+    return p;
   };
-  if (K == 0 || alpha == 0.0f) {
+  if (K == 0 || base.alpha == 0.0f) {
     for (int64_t b = 0; b < batch; ++b) scale_c(problem(b));
     return;
   }
@@ -466,6 +505,8 @@ void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t
 #pragma omp parallel for num_threads(nth) schedule(dynamic, 1)
   for (int64_t job = 0; job < jobs; ++job) run_job(job);
 }
+
+}  // namespace
 
 void sgemm_blocked_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
                        int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {

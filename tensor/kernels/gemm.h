@@ -9,6 +9,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 
 namespace pm::kernels {
 
@@ -20,6 +21,23 @@ void sgemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float al
 void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha,
                    const float* A, int64_t lda, int64_t stride_a, const float* B, int64_t ldb, int64_t stride_b,
                    float beta, float* C, int64_t ldc, int64_t stride_c);
+
+// A weight W (N×K, row stride ldw ≥ K, the linear-layer layout) packed once into sgemm's B
+// micro-panels, so that products with it skip the per-call packing (inference: the samplers pack
+// each weight once per run). sgemm_packed(M, A, lda, W, beta, C, ldc) computes C = A·Wᵀ + beta·C
+// with exactly the bits of sgemm(false, true, M, N, K, 1, A, lda, W, ldw, beta, C, ldc).
+class PackedWeight {
+ public:
+  PackedWeight(const float* W, int64_t N, int64_t K, int64_t ldw);
+  int64_t N() const { return n_; }
+  int64_t K() const { return k_; }
+  const float* data() const { return data_.get(); }
+
+ private:
+  int64_t n_, k_;
+  std::unique_ptr<float[], void (*)(void*)> data_;
+};
+void sgemm_packed(int64_t M, const float* A, int64_t lda, const PackedWeight& W, float beta, float* C, int64_t ldc);
 
 // Reference: the naive triple loop, accumulating in double. The oracle for tests.
 void sgemm_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,

@@ -103,9 +103,11 @@ Precision g_precision = Precision::kFp32;
 }  // namespace
 
 struct PrecisionScope::Cache {
+  Precision precision;
   struct Entry {
     Tensor weight;  // held, so its storage outlives the pack
-    std::unique_ptr<kernels::PackedBf16> packed;
+    std::unique_ptr<kernels::PackedWeight> fp32;
+    std::unique_ptr<kernels::PackedBf16> bf16;
   };
   std::unordered_map<const float*, Entry> packs;
 };
@@ -113,17 +115,19 @@ struct PrecisionScope::Cache {
 namespace {
 thread_local PrecisionScope::Cache* t_cache = nullptr;
 
-// The bf16 pack of w when a bf16 scope is open on this thread, else null. Small weights (the
-// 4-wide canon head, the 8-wide text projections of tiny models) stay fp32: packing would not pay.
-const kernels::PackedBf16* bf16_weight(const Tensor& w) {
-  if (t_cache == nullptr || w.size(0) < 16 || w.size(1) < 16) return nullptr;
+// The pack of w (packed on first use) when a scope is open on this thread, else null: fp32
+// micro-panels (the same bits as packing per call) or bf16 ones, by the scope's precision.
+const PrecisionScope::Cache::Entry* packed_weight(const Tensor& w) {
+  if (t_cache == nullptr || w.numel() == 0) return nullptr;
   auto it = t_cache->packs.find(w.data());
-  if (it != t_cache->packs.end() && it->second.packed->N() == w.size(0) && it->second.packed->K() == w.size(1))
-    return it->second.packed.get();
-  auto packed = std::make_unique<kernels::PackedBf16>(w.data(), w.size(0), w.size(1), w.size(1));
-  const kernels::PackedBf16* p = packed.get();
-  t_cache->packs[w.data()] = {w, std::move(packed)};
-  return p;
+  if (it != t_cache->packs.end() && it->second.weight.shape() == w.shape()) return &it->second;
+  PrecisionScope::Cache::Entry e{w, nullptr, nullptr};
+  // Small weights (the 4-wide canon head, tiny test models) stay fp32 under bf16: it would not pay.
+  if (t_cache->precision == Precision::kBf16 && w.size(0) >= 16 && w.size(1) >= 16)
+    e.bf16 = std::make_unique<kernels::PackedBf16>(w.data(), w.size(0), w.size(1), w.size(1));
+  else
+    e.fp32 = std::make_unique<kernels::PackedWeight>(w.data(), w.size(0), w.size(1), w.size(1));
+  return &(t_cache->packs[w.data()] = std::move(e));
 }
 }  // namespace
 
@@ -144,8 +148,9 @@ void set_inference_precision(Precision p) {
 Precision inference_precision() { return g_precision; }
 
 PrecisionScope::PrecisionScope() {
-  if (g_precision == Precision::kBf16 && t_cache == nullptr) {
+  if (t_cache == nullptr) {
     cache_ = std::make_unique<Cache>();
+    cache_->precision = g_precision;
     t_cache = cache_.get();
   }
 }
@@ -171,8 +176,11 @@ Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
   y_shape[y_shape.ndim() - 1] = O;
   Tensor y = Tensor::empty(y_shape);  // (N, O)
   const bool rec = needs_record({&x, &w, &b});
-  if (const kernels::PackedBf16* packed = rec ? nullptr : bf16_weight(w))
-    kernels::gemm_bf16(N, x.data(), I, *packed, 0.0f, y.data(), O);
+  const PrecisionScope::Cache::Entry* packed = rec || N == 0 ? nullptr : packed_weight(w);
+  if (packed && packed->bf16)
+    kernels::gemm_bf16(N, x.data(), I, *packed->bf16, 0.0f, y.data(), O);
+  else if (packed)
+    kernels::sgemm_packed(N, x.data(), I, *packed->fp32, 0.0f, y.data(), O);
   else
     gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
   if (b.defined()) kernels::add_bias(y.data(), b.data(), N, O);

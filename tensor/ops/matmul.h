@@ -24,10 +24,11 @@ const char* precision_name(Precision p);
 void set_inference_precision(Precision p);
 Precision inference_precision();
 
-// While alive on this thread and the inference precision is kBf16: linear() without autograd
-// uses bf16 with each weight packed on first use and reused until the scope ends (the scope
-// holds the weights, so their storage cannot be freed and reused under it). Nested scopes share
-// the outer one's packs. Weights must not change while a scope is open.
+// While alive on this thread, linear() without autograd packs each weight on first use and reuses
+// the pack until the scope ends: in fp32, sgemm's own micro-panels (the same bits as packing per
+// call, less work per step); in bf16 (the inference precision when the scope opened), bf16 ones.
+// The scope holds the weights, so their storage cannot be freed and reused under it. Nested
+// scopes share the outer one's packs. Weights must not change while a scope is open.
 class PrecisionScope {
  public:
   PrecisionScope();

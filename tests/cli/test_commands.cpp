@@ -11,6 +11,7 @@
 #include "data/motion_file.h"
 #include "data/npy.h"
 #include "support/synthetic_motion.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
 
@@ -67,6 +68,35 @@ TEST_F(Cli, ErrorsGiveAMessageAndAStatus) {
 }
 
 // The sampling and evaluation commands refuse bad requests before any work, naming the problem.
+// --precision: bf16 is the default where the CPU has AVX512-BF16, fp32 the exact path; the two
+// give close but different motions from one seed, and an unknown precision is refused.
+TEST_F(Cli, PrecisionChoosesTheSamplersLinearLayers) {
+  std::string out;
+  const std::string gen = "double-take --text 'a person walks' --seconds 4 --text 'a person runs' --steps 3 --out ";
+  ASSERT_EQ(run("--precision fp32 " + gen + path("fp32.h5"), out), 0) << out;
+  ASSERT_EQ(run("--precision fp32 " + gen + path("fp32b.h5"), out), 0) << out;
+  const data::MotionFile a = data::read_motion_file(path("fp32.h5")), b = data::read_motion_file(path("fp32b.h5"));
+  EXPECT_EQ(a.features.to_vector(), b.features.to_vector()) << "fp32 is deterministic";
+  EXPECT_NE(run("--precision fp16 " + gen + path("x.h5"), out), 0);
+  EXPECT_NE(out.find("fp16"), std::string::npos) << out;
+  if (!kernels::bf16_supported()) {
+    EXPECT_NE(run("--precision bf16 " + gen + path("x.h5"), out), 0);
+    EXPECT_NE(out.find("AVX512-BF16"), std::string::npos) << out;
+    return;
+  }
+  ASSERT_EQ(run(gen + path("default.h5"), out), 0) << out;
+  ASSERT_EQ(run("--precision bf16 " + gen + path("bf16.h5"), out), 0) << out;
+  const data::MotionFile d = data::read_motion_file(path("default.h5")), h = data::read_motion_file(path("bf16.h5"));
+  EXPECT_EQ(d.features.to_vector(), h.features.to_vector()) << "bf16 is the default here";
+  EXPECT_NE(h.features.to_vector(), a.features.to_vector());
+  double err = 0, ref = 1e-30;  // 3 steps of bf16 linear layers: a small normwise difference
+  for (int64_t i = 0; i < a.features.numel(); ++i) {
+    err = std::max(err, static_cast<double>(std::abs(h.features.data()[i] - a.features.data()[i])));
+    ref = std::max(ref, static_cast<double>(std::abs(a.features.data()[i])));
+  }
+  EXPECT_LT(err / ref, 0.05);
+}
+
 TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {
   std::string out;
   EXPECT_NE(run("double-take --model " + path("none.h5") + " --text walk --out " + path("o.h5"), out), 0);

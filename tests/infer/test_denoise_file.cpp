@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include "infer/denoise_file.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "nn/mdm.h"
 #include "support/temp_dir.h"
 #include "tensor/hdf5.h"
@@ -63,7 +64,16 @@ TEST_F(DenoiseFile, TheExecutableReproducesPyTorch) {
   const std::string cmd = std::string(PM_BINARY_DIR) + "/priormdm denoise --checkpoint " + ckpt_ + " --input " +
                           path("in.h5") + " --output " + path("cli.h5") + " > " + path("log.txt") + " 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0);
-  EXPECT_LT(normwise(h5::File::open(path("cli.h5")).read_tensor("/x0"), want_), 1e-5);
+  EXPECT_LT(normwise(h5::File::open(path("cli.h5")).read_tensor("/x0"), want_), 1e-5)
+      << "the parity harness is fp32 though bf16 is the samplers' default";
+  if (kernels::bf16_supported()) {  // asked for, it runs bf16: within the 1e-2 gate, not fp32's bits
+    const std::string bf = std::string(PM_BINARY_DIR) + "/priormdm --precision bf16 denoise --checkpoint " + ckpt_ +
+                           " --input " + path("in.h5") + " --output " + path("bf.h5") + " > " + path("log.txt") + " 2>&1";
+    ASSERT_EQ(std::system(bf.c_str()), 0);
+    const double err = normwise(h5::File::open(path("bf.h5")).read_tensor("/x0"), want_);
+    EXPECT_LT(err, 1e-2);
+    EXPECT_GT(err, 1e-5);
+  }
   // A wrong input fails with a message and a non-zero status.
   const std::string bad = std::string(PM_BINARY_DIR) + "/priormdm denoise --checkpoint " + ckpt_ + " --input " +
                           ckpt_ + " --output " + path("bad.h5") + " > " + path("bad.txt") + " 2>&1";

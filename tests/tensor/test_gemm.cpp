@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "tensor/check.h"
 #include "tensor/kernels/gemm.h"
 #include "tensor/parallel.h"
 #include "tensor/random.h"
@@ -224,6 +225,27 @@ TEST_F(GemmTest, SameBitsForOneAndTwoThreads) {
     const std::vector<float> got(two.begin(), two.begin() + head.M * t.ldc());
     expect_close_to_ref(head, part, got);
   }
+}
+
+// A weight packed once (PackedWeight) gives sgemm's bits exactly, on every edge, with 1 or 2
+// threads, and products with it can be repeated (the pack is read, never consumed).
+TEST_F(GemmTest, PackedWeightGivesSgemmsBits) {
+  for (const Case& t : {Case{false, true, 394, 1024, 512}, Case{false, true, 1, 1, 1}, Case{false, true, 13, 33, 257},
+                        Case{false, true, 197, 263, 512, 3, 0, 5, 1.0f, 0.0f}, Case{false, true, 2053, 777, 300},
+                        Case{false, true, 40, 70, 31, 1, 0, 2, 1.0f, 1.0f}, Case{false, true, 25, 48, 1025, 0, 0, 0, 1.0f, -0.5f}}) {
+    const Operands in = make_operands(t, 21);
+    const std::vector<float> want = run_sgemm(t, in);
+    const PackedWeight w(in.b.data(), t.N, t.K, t.ldb());
+    for (int threads : {1, 2}) {
+      set_num_threads(threads);
+      for (int rep = 0; rep < 2; ++rep) {
+        std::vector<float> got = in.c;
+        sgemm_packed(t.M, in.a.data(), t.lda(), w, t.beta, got.data(), t.ldc());
+        EXPECT_TRUE(same_bits(got, want)) << t.name() << " threads " << threads;
+      }
+    }
+  }
+  EXPECT_THROW(PackedWeight(nullptr, 0, 3, 3), Error);
 }
 
 // ---------------------------------------------------------------------------------------------
