@@ -21,9 +21,13 @@ namespace pm::kernels {
 
 namespace {
 
-constexpr int64_t kPanel = 32;  // columns per packed panel: two 16-lane fp32 accumulators
-constexpr int kMR = 12;         // rows per register tile: 24 accumulators, as the fp32 kernel
-constexpr int64_t kRowGroup = 16 * kMR, kPanelGroup = 4;  // one job: 192 rows × 128 columns
+// Register tile: 6 rows × 4 vectors (64 columns), 24 accumulators; per k pair 4 B loads and 6
+// broadcasts feed 24 vdpbf16ps. Measured on 394×512×1024 with 2 threads: 12×32 (the fp32 kernel's
+// shape) 610–675 GFLOP/s, 8×48 715, 6×64 750–775, 24×16 360 (bench/NOTES.md).
+constexpr int kNV = 4;                // 16-lane fp32 accumulators per tile row
+constexpr int64_t kPanel = 16 * kNV;  // columns per packed panel
+constexpr int kMR = 24 / kNV;         // rows per register tile
+constexpr int64_t kRowGroup = 16 * 12, kPanelGroup = 128 / kPanel;  // one job: 192 rows × 128 columns
 constexpr double kParallelFlops = 1 << 20;
 
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
@@ -68,34 +72,42 @@ void convert_row(const float* a, int64_t K, uint32_t* out) {
   }
 }
 
-// acc (12 rows × 32 columns) = Σ_kk a_i[kk] · b[kk]: a_i the rows' bf16 pairs (row stride k2
+// acc (MR rows × 64 columns) = Σ_kk a_i[kk] · b[kk]: a_i the rows' bf16 pairs (row stride k2
 // dwords), b one packed panel. Stores `rows` rows, the first `cols` columns, beta·C added.
 void tile(int64_t k2, const uint32_t* __restrict a, int64_t lda2, const uint16_t* __restrict b, float beta,
           float* __restrict c, int64_t ldc, int64_t rows, int64_t cols) {
-  __m512 acc[kMR][2];
+  __m512 acc[kMR][kNV];
 #pragma GCC unroll 12
-  for (int i = 0; i < kMR; ++i) acc[i][0] = acc[i][1] = _mm512_setzero_ps();
+  for (int i = 0; i < kMR; ++i)
+#pragma GCC unroll 4
+    for (int v = 0; v < kNV; ++v) acc[i][v] = _mm512_setzero_ps();
   for (int64_t kk = 0; kk < k2; ++kk) {
-    const __m512i b0 = _mm512_load_si512(b + kk * 2 * kPanel), b1 = _mm512_load_si512(b + kk * 2 * kPanel + 32);
+    __m512i bv[kNV];
+#pragma GCC unroll 4
+    for (int v = 0; v < kNV; ++v) bv[v] = _mm512_load_si512(b + kk * 2 * kPanel + 32 * v);
 #pragma GCC unroll 12
     for (int i = 0; i < kMR; ++i) {
       const __m512i ai = _mm512_set1_epi32(static_cast<int>(a[i * lda2 + kk]));
-      acc[i][0] = _mm512_dpbf16_ps(acc[i][0], reinterpret_cast<const __m512bh&>(ai), reinterpret_cast<const __m512bh&>(b0));
-      acc[i][1] = _mm512_dpbf16_ps(acc[i][1], reinterpret_cast<const __m512bh&>(ai), reinterpret_cast<const __m512bh&>(b1));
+#pragma GCC unroll 4
+      for (int v = 0; v < kNV; ++v)
+        acc[i][v] = _mm512_dpbf16_ps(acc[i][v], reinterpret_cast<const __m512bh&>(ai),
+                                     reinterpret_cast<const __m512bh&>(bv[v]));
     }
   }
-  const __mmask16 m0 = cols >= 16 ? 0xFFFF : static_cast<__mmask16>((1u << cols) - 1);
-  const __mmask16 m1 = cols >= 32 ? 0xFFFF : cols <= 16 ? 0 : static_cast<__mmask16>((1u << (cols - 16)) - 1);
+  __mmask16 mask[kNV];
+  for (int v = 0; v < kNV; ++v) {
+    const int64_t left = cols - 16 * v;
+    mask[v] = left >= 16 ? 0xFFFF : left <= 0 ? 0 : static_cast<__mmask16>((1u << left) - 1);
+  }
   const __m512 vb = _mm512_set1_ps(beta);
   for (int64_t i = 0; i < rows; ++i) {
     float* ci = c + i * ldc;
-    __m512 r0 = acc[i][0], r1 = acc[i][1];
-    if (beta != 0.0f) {
-      r0 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m0, ci), r0);
-      r1 = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(m1, ci + 16), r1);
+#pragma GCC unroll 4
+    for (int v = 0; v < kNV; ++v) {
+      __m512 r = acc[i][v];
+      if (beta != 0.0f) r = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(mask[v], ci + 16 * v), r);
+      _mm512_mask_storeu_ps(ci + 16 * v, mask[v], r);
     }
-    _mm512_mask_storeu_ps(ci, m0, r0);
-    _mm512_mask_storeu_ps(ci + 16, m1, r1);
   }
 }
 

@@ -17,8 +17,8 @@ namespace pm::kernels {
 // The CPU can run the bf16 kernel (AVX512F + AVX512BW + AVX512-BF16, asked of cpuid at run time).
 bool bf16_supported();
 
-// W (N×K, row stride ldw ≥ K) rounded to bf16 and packed: 32-column panels, k in pairs, each pair
-// of one column adjacent (vdpbf16ps's operand); K padded to even and N to 32 with zeros.
+// W (N×K, row stride ldw ≥ K) rounded to bf16 and packed: 64-column panels, k in pairs, each pair
+// of one column adjacent (vdpbf16ps's operand); K padded to even and N to 64 with zeros.
 class PackedBf16 {
  public:
   PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw);
