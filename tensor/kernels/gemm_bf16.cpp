@@ -75,7 +75,7 @@ void convert_row(const float* a, int64_t K, uint32_t* out) {
 // acc (MR rows × 64 columns) = Σ_kk a_i[kk] · b[kk]: a_i the rows' bf16 pairs (row stride k2
 // dwords), b one packed panel. Stores `rows` rows, the first `cols` columns, beta·C added.
 void tile(int64_t k2, const uint32_t* __restrict a, int64_t lda2, const uint16_t* __restrict b, float beta,
-          float* __restrict c, int64_t ldc, int64_t rows, int64_t cols) {
+          const float* __restrict bias, float* __restrict c, int64_t ldc, int64_t rows, int64_t cols) {
   __m512 acc[kMR][kNV];
 #pragma GCC unroll 12
   for (int i = 0; i < kMR; ++i)
@@ -100,12 +100,15 @@ void tile(int64_t k2, const uint32_t* __restrict a, int64_t lda2, const uint16_t
     mask[v] = left >= 16 ? 0xFFFF : left <= 0 ? 0 : static_cast<__mmask16>((1u << left) - 1);
   }
   const __m512 vb = _mm512_set1_ps(beta);
+  __m512 bias_v[kNV];
+  for (int v = 0; v < kNV; ++v) bias_v[v] = bias ? _mm512_maskz_loadu_ps(mask[v], bias + 16 * v) : _mm512_setzero_ps();
   for (int64_t i = 0; i < rows; ++i) {
     float* ci = c + i * ldc;
 #pragma GCC unroll 4
     for (int v = 0; v < kNV; ++v) {
       __m512 r = acc[i][v];
       if (beta != 0.0f) r = _mm512_fmadd_ps(vb, _mm512_maskz_loadu_ps(mask[v], ci + 16 * v), r);
+      if (bias) r = _mm512_add_ps(r, bias_v[v]);  // after the sum: the bits of a separate bias pass
       _mm512_mask_storeu_ps(ci + 16 * v, mask[v], r);
     }
   }
@@ -159,7 +162,8 @@ PackedBf16::PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw) : n_(N
 
 int64_t PackedBf16::bytes() const { return ceil_div(n_, kPanel) * ceil_div(k_, 2) * 2 * kPanel * 2; }
 
-void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc) {
+void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc,
+               const float* bias) {
   const int64_t N = W.N(), K = W.K();
   PM_CHECK(bf16_supported(), "gemm_bf16: this CPU has no AVX512-BF16; use the fp32 path");
   PM_CHECK(M >= 0 && lda >= K && ldc >= N, "gemm_bf16: expected M >= 0, lda >= ", K, ", ldc >= ", N, "; got M=", M,
@@ -185,16 +189,16 @@ void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, floa
       const int64_t r_end = std::min(mp, (g + 1) * (kRowGroup / kMR)), q_end = std::min(np, (h + 1) * kPanelGroup);
       for (int64_t q = h * kPanelGroup; q < q_end; ++q)
         for (int64_t r = g * (kRowGroup / kMR); r < r_end; ++r)
-          tile(k2, a + r * kMR * k2, k2, W.data() + q * k2 * 2 * kPanel, beta, C + r * kMR * ldc + q * kPanel, ldc,
-               std::min<int64_t>(kMR, M - r * kMR), std::min(kPanel, N - q * kPanel));
+          tile(k2, a + r * kMR * k2, k2, W.data() + q * k2 * 2 * kPanel, beta, bias ? bias + q * kPanel : nullptr,
+               C + r * kMR * ldc + q * kPanel, ldc, std::min<int64_t>(kMR, M - r * kMR), std::min(kPanel, N - q * kPanel));
     }
 #else
-  (void)A, (void)beta, (void)C;
+  (void)A, (void)beta, (void)C, (void)bias;
 #endif
 }
 
 void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* W, int64_t ldw,
-                   float beta, float* C, int64_t ldc) {
+                   float beta, float* C, int64_t ldc, const float* bias) {
   for (int64_t i = 0; i < M; ++i)
     for (int64_t j = 0; j < N; ++j) {
       double s = 0;
@@ -202,6 +206,7 @@ void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda,
         s += static_cast<double>(from_bf16(to_bf16(A[i * lda + k]))) * from_bf16(to_bf16(W[j * ldw + k]));
       float& c = C[i * ldc + j];
       c = static_cast<float>(s + (beta == 0.0f ? 0.0 : static_cast<double>(beta) * c));
+      if (bias) c += bias[j];
     }
 }
 

@@ -32,13 +32,15 @@ class PackedBf16 {
   std::unique_ptr<uint16_t[], void (*)(void*)> data_;
 };
 
-// C (M×N, ldc ≥ N) = A (M×K, lda ≥ K) · Wᵀ + beta·C (beta == 0: C is not read). Requires
+// C (M×N, ldc ≥ N) = A (M×K, lda ≥ K) · Wᵀ + beta·C (beta == 0: C is not read), then + bias (N)
+// on every row if given (added after the sum, in the epilogue: a fused bias pass). Requires
 // bf16_supported(); throws otherwise.
-void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc);
+void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc,
+               const float* bias = nullptr);
 
 // Scalar reference: A and W rounded to bf16 the same way, products summed in double. For tests.
 void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* W, int64_t ldw,
-                   float beta, float* C, int64_t ldc);
+                   float beta, float* C, int64_t ldc, const float* bias = nullptr);
 
 // fp32 -> bf16 bits, round to nearest even (NaN stays NaN).
 uint16_t to_bf16(float x);

@@ -177,13 +177,15 @@ Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
   Tensor y = Tensor::empty(y_shape);  // (N, O)
   const bool rec = needs_record({&x, &w, &b});
   const PrecisionScope::Cache::Entry* packed = rec || N == 0 ? nullptr : packed_weight(w);
-  if (packed && packed->bf16)
-    kernels::gemm_bf16(N, x.data(), I, *packed->bf16, 0.0f, y.data(), O);
-  else if (packed)
-    kernels::sgemm_packed(N, x.data(), I, *packed->fp32, 0.0f, y.data(), O);
-  else
-    gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
-  if (b.defined()) kernels::add_bias(y.data(), b.data(), N, O);
+  if (packed && packed->bf16) {
+    kernels::gemm_bf16(N, x.data(), I, *packed->bf16, 0.0f, y.data(), O, b.defined() ? b.data() : nullptr);
+  } else {
+    if (packed)
+      kernels::sgemm_packed(N, x.data(), I, *packed->fp32, 0.0f, y.data(), O);
+    else
+      gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
+    if (b.defined()) kernels::add_bias(y.data(), b.data(), N, O);
+  }
 
   // d_x reads w and d_w reads x: keep each only if the other side is trainable.
   const Tensor w_saved = rec && x.requires_grad() ? w.detach() : Tensor();

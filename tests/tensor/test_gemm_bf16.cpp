@@ -54,8 +54,11 @@ TEST(GemmBf16, MatchesTheReferenceOnEveryEdge) {
     const std::vector<float> A = randn(s.M * lda, 2), W = randn(s.N * s.K, 3), C0 = randn(s.M * ldc, 4);
     std::vector<float> got = C0, want = C0;
     const PackedBf16 pw(W.data(), s.N, s.K, s.K);
-    gemm_bf16(s.M, A.data(), lda, pw, s.beta, got.data(), ldc);
-    gemm_bf16_ref(s.M, s.N, s.K, A.data(), lda, W.data(), s.K, s.beta, want.data(), ldc);
+    // Every other shape with a fused bias (the linear layers' epilogue).
+    const std::vector<float> bias = randn(s.N, 10);
+    const float* b = s.M % 2 ? bias.data() : nullptr;
+    gemm_bf16(s.M, A.data(), lda, pw, s.beta, got.data(), ldc, b);
+    gemm_bf16_ref(s.M, s.N, s.K, A.data(), lda, W.data(), s.K, s.beta, want.data(), ldc, b);
     for (int64_t i = 0; i < s.M; ++i) {
       double scale = 0;  // Σ|a·w| over the row's products, the size of the accumulated rounding
       for (int64_t k = 0; k < s.K; ++k) scale += std::abs(A[i * lda + k]) * 3.0;  // |w| ≲ 3 (normal draws)
@@ -65,7 +68,7 @@ TEST(GemmBf16, MatchesTheReferenceOnEveryEdge) {
           ASSERT_EQ(got[i * ldc + j], c0) << "the padding of C is not written";
           continue;
         }
-        ASSERT_NEAR(got[i * ldc + j], want[i * ldc + j], 1e-5 * (scale + std::abs(s.beta * c0)) + 1e-30)
+        ASSERT_NEAR(got[i * ldc + j], want[i * ldc + j], 1e-5 * (scale + std::abs(s.beta * c0) + 4) + 1e-30)
             << "M=" << s.M << " N=" << s.N << " K=" << s.K << " at " << i << "," << j;
       }
     }
