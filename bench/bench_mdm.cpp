@@ -11,6 +11,7 @@
 
 #include <sys/resource.h>
 
+#include <chrono>
 #include <cmath>
 
 #include "bench/common.h"
@@ -55,6 +56,19 @@ double peak_rss_mb() {
   return static_cast<double>(u.ru_maxrss) / 1024.0;  // ru_maxrss is in KiB on Linux
 }
 
+// Times each iteration of f and reports the fastest as best_ms: ONNX Runtime's peer reports the
+// best of its runs, so bench/compare sets this beside it (and the mean beside PyTorch's mean).
+template <class F>
+void timed_loop(benchmark::State& state, F&& f) {
+  double best = INFINITY;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    f();
+    best = std::min(best, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+  }
+  state.counters["best_ms"] = best;
+}
+
 void check_forward(Setup& s) {
   pm::NoGradGuard no_grad;
   pm::Tensor a = s.model.forward(s.x, s.t, s.text, s.uncond), b = s.model.forward(s.x, s.t, s.text, s.uncond);
@@ -85,7 +99,7 @@ void BM_mdm_forward(benchmark::State& state) {
     state.SkipWithError("MDM forward: packed weights changed the bits");
     return;
   }
-  for (auto _ : state) benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data());
+  timed_loop(state, [&] { benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data()); });
   state.counters["GFLOP/s"] =
       benchmark::Counter(1e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
   state.counters["peak_RSS_MB"] = peak_rss_mb();
@@ -110,7 +124,7 @@ void BM_mdm_forward_bf16(benchmark::State& state) {
     try {
       const pm::Tensor y = s.model.forward(s.x, s.t, s.text, s.uncond);
       pm::bench::check_close(y.data(), fp32.data(), static_cast<long>(y.numel()), 1e-2, "MDM bf16 forward vs fp32");
-      for (auto _ : state) benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data());
+      timed_loop(state, [&] { benchmark::DoNotOptimize(s.model.forward(s.x, s.t, s.text, s.uncond).data()); });
     } catch (const std::exception& e) {
       state.SkipWithError(e.what());
     }
