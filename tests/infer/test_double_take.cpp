@@ -12,6 +12,8 @@
 #include "infer/generate.h"
 #include "support/expect.h"
 #include "support/tiny_prior.h"
+#include "tensor/kernels/gemm_bf16.h"
+#include "tensor/ops/matmul.h"
 #include "tensor/parallel.h"
 
 namespace pm {
@@ -128,20 +130,34 @@ TEST_F(DoubleTake, TheSecondTakeChangesOnlyTheBlendFrames) {
   EXPECT_GT(changed_blend, 1.0);  // and the blends were re-generated
 }
 
+// In fp32 and, where the CPU has it, on the bf16 inference path (the samplers' default there):
+// its rows are independent and its sums whole-K, so chunking and threads keep the bits too.
 TEST_F(DoubleTake, ChunksAndThreadsGiveTheSameBits) {
-  DoubleTakeOptions o = options();
-  o.max_rows = 0;  // all rows in one forward
-  const std::vector<float> ref = infer::double_take(*model_, intervals(), o).features.to_vector();
-  for (int64_t rows : {1, 2, 3, 5}) {
-    o.max_rows = rows;
-    EXPECT_EQ(infer::double_take(*model_, intervals(), o).features.to_vector(), ref) << "max_rows " << rows;
+  std::vector<Precision> precisions = {Precision::kFp32};
+  if (kernels::bf16_supported()) precisions.push_back(Precision::kBf16);
+  std::vector<std::vector<float>> refs;
+  for (Precision precision : precisions) {
+    set_inference_precision(precision);
+    DoubleTakeOptions o = options();
+    o.max_rows = 0;  // all rows in one forward
+    const std::vector<float> ref = infer::double_take(*model_, intervals(), o).features.to_vector();
+    for (int64_t rows : {1, 2, 3, 5}) {
+      o.max_rows = rows;
+      EXPECT_EQ(infer::double_take(*model_, intervals(), o).features.to_vector(), ref)
+          << precision_name(precision) << " max_rows " << rows;
+    }
+    const int threads = num_threads();
+    set_num_threads(1);
+    o.max_rows = 0;
+    const std::vector<float> one = infer::double_take(*model_, intervals(), o).features.to_vector();
+    set_num_threads(threads);
+    EXPECT_EQ(one, ref) << precision_name(precision);
+    refs.push_back(ref);
   }
-  const int threads = num_threads();
-  set_num_threads(1);
-  o.max_rows = 0;
-  const std::vector<float> one = infer::double_take(*model_, intervals(), o).features.to_vector();
-  set_num_threads(threads);
-  EXPECT_EQ(one, ref);
+  set_inference_precision(Precision::kFp32);
+  if (refs.size() == 2) {
+    EXPECT_NE(refs[0], refs[1]) << "bf16 really ran";
+  }
 }
 
 TEST_F(DoubleTake, TheTwoCopiesOfEachHandshakeAreIdenticalAfterTheFirstTake) {
