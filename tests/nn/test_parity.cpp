@@ -178,36 +178,46 @@ class ParityBf16 : public Parity {
   void TearDown() override { set_inference_precision(Precision::kFp32); }
 };
 
+// A bf16 case's setup: fixture `name`'s Model with PyTorch's parameters, in eval mode, and the
+// fixture's timesteps and uncond flags.
+template <class Model, class Config>
+struct EvalCase {
+  EvalCase(const h5::File& f, const std::string& name, Generator& init)
+      : c(f, name), m(Config::from_json(c.config), init) {
+    m.load_state_dict(c.params(), nn::Mdm::regenerable_keys());
+    m.eval();
+    t = f.read_int64(c.path("inputs/t"));
+    u = f.read_uint8(c.path("inputs/uncond")).values;
+  }
+  Case c;
+  Model m;
+  IndexTensor t;
+  std::vector<uint8_t> u;
+};
+
 TEST_F(ParityBf16, MdmX0WithinOnePercentOfFp32) {
-  Case c(file(), "mdm");
-  nn::Mdm m(nn::MdmConfig::from_json(c.config), init_);
-  m.load_state_dict(c.params(), nn::Mdm::regenerable_keys());
-  m.eval();
-  IndexTensor t = file().read_int64(c.path("inputs/t"));
-  h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
+  EvalCase<nn::Mdm, nn::MdmConfig> e(file(), "mdm", init_);
+  auto& [c, m, t, u] = e;
   NoGradGuard no_grad;
-  const Tensor fp32 = m.forward(c.input("x_t"), t, c.input("text_embedding"), u.values);
+  const Tensor fp32 = m.forward(c.input("x_t"), t, c.input("text_embedding"), u);
   EXPECT_LT(normwise_error(fp32, c.output()), kForwardTol) << "outside a scope linear() stays fp32";
   const PrecisionScope bf16;
-  const Tensor y = m.forward(c.input("x_t"), t, c.input("text_embedding"), u.values);
+  const Tensor y = m.forward(c.input("x_t"), t, c.input("text_embedding"), u);
   const double err = normwise_error(y, c.output());
   EXPECT_LT(err, 1e-2);
   EXPECT_GT(err, 1e-5);
-  EXPECT_EQ(m.forward(c.input("x_t"), t, c.input("text_embedding"), u.values).to_vector(), y.to_vector())
+  EXPECT_EQ(m.forward(c.input("x_t"), t, c.input("text_embedding"), u).to_vector(), y.to_vector())
       << "the packed weights are reused bit for bit";
 }
 
 TEST_F(ParityBf16, ComMdmX0WithinOnePercentOfFp32) {
   for (const char* name : {"commdm", "commdm_other_cond"}) {
-    Case c(file(), name);
-    nn::ComMdm m(nn::ComMdmConfig::from_json(c.config), init_);
-    m.load_state_dict(c.params(), nn::Mdm::regenerable_keys());
-    m.eval();
-    IndexTensor t = file().read_int64(c.path("inputs/t"));
-    h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
+    EvalCase<nn::ComMdm, nn::ComMdmConfig> e(file(), name, init_);
+    auto& [c, m, t, u] = e;
     NoGradGuard no_grad;
     const PrecisionScope bf16;
-    const Tensor y = concat(m.forward_persons({c.input("x_t"), c.input("other_x_t")}, t, c.input("text_embedding"), u.values), 0);
+    const Tensor y =
+        concat(m.forward_persons({c.input("x_t"), c.input("other_x_t")}, t, c.input("text_embedding"), u), 0);
     const double err = normwise_error(y, c.output());
     EXPECT_LT(err, 1e-2) << name;
     EXPECT_GT(err, 1e-5) << name;

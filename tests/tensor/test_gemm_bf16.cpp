@@ -1,7 +1,8 @@
 // The bf16 GEMM (tensor/kernels/gemm_bf16.cpp): bf16 rounding against its definition, and the
 // kernel against the scalar reference that rounds the same operands and sums in double. Both
 // compute exact bf16 products; they differ only by fp32 versus double accumulation, so the
-// tolerance is K·2⁻²⁴·Σ|a·w| per element (bounded here by 1e-5 relative to the row's Σ|a·w|).
+// tolerance is K·2⁻²⁴·Σ|a·w| per element (bounded here by 1e-5 relative to the row's Σ|a·w|), plus
+// the same share of |beta·c| and, where a bias is passed, of |bias[j]|: both add one fp32 rounding.
 // Also: every edge (M, N not multiples of the tile, odd K, strides, beta), 1 vs 2 threads bit for
 // bit, and the error of bf16 against fp32 (what the inference path gives away).
 #include <gtest/gtest.h>
@@ -68,7 +69,8 @@ TEST(GemmBf16, MatchesTheReferenceOnEveryEdge) {
           ASSERT_EQ(got[i * ldc + j], c0) << "the padding of C is not written";
           continue;
         }
-        ASSERT_NEAR(got[i * ldc + j], want[i * ldc + j], 1e-5 * (scale + std::abs(s.beta * c0) + 4) + 1e-30)
+        const double slack = scale + std::abs(s.beta * c0) + (b ? std::abs(b[j]) : 0.0);
+        ASSERT_NEAR(got[i * ldc + j], want[i * ldc + j], 1e-5 * slack + 1e-30)
             << "M=" << s.M << " N=" << s.N << " K=" << s.K << " at " << i << "," << j;
       }
     }
