@@ -27,6 +27,7 @@ find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(ZLIB REQUIRED)
+find_package(ICU REQUIRED COMPONENTS uc i18n)  # CLIP's tokenizer: Unicode classes, case mapping, normalisation
 # Debian's xsimd target links "xtl", which only its optional xtl-complex support needs: take the
 # headers alone.
 get_target_property(pm_xsimd_inc xsimd INTERFACE_INCLUDE_DIRECTORIES)

@@ -110,9 +110,18 @@ Mdm::Mdm(const MdmConfig& c, Generator& init, int64_t split_at) : config(c), spl
 }
 
 Tensor Mdm::encode_text(const std::vector<std::string>& texts, std::vector<std::string>* unknown) const {
-  PM_CHECK(text_encoder_ != nullptr, "MDM: this model uses CLIP text embeddings; it has no built-in text encoder "
-                                     "(pass embeddings from the CLIP encoder instead)");
-  return text_encoder_->encode(texts, unknown);
+  if (text_encoder_) return text_encoder_->encode(texts, unknown);
+  PM_CHECK(config.cond_mode == "text", "MDM: this model takes no text (cond_mode ", config.cond_mode, ")");
+  PM_CHECK(clip_encoder_ != nullptr, "MDM: ", clip_missing_message());
+  return clip_encoder_->encode(texts, unknown);
+}
+
+void Mdm::attach_clip(std::shared_ptr<const Clip> clip) {
+  if (!uses_clip()) return;
+  PM_CHECK(clip != nullptr, "MDM: ", clip_missing_message());
+  PM_CHECK(clip->model->config.embed_dim == config.clip_dim, "MDM: the model expects ", config.clip_dim,
+           "-wide text embeddings, but ", clip->path, " gives ", clip->model->config.embed_dim);
+  clip_encoder_ = std::make_shared<ClipTextEncoder>(std::move(clip), clip_max_text_len(config.dataset));
 }
 
 Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B) const {

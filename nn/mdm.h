@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "nn/checkpoint.h"
+#include "nn/clip.h"
 #include "nn/layers.h"
 #include "nn/text_encoder.h"
 
@@ -64,10 +65,18 @@ class Mdm : public Module {
   // output_process of the frames (the condition token dropped), (B, T, F).
   Tensor output(const Tensor& h) const;
 
-  // Encodes captions with the built-in encoder (recorded on the tape in training). Throws for
-  // CLIP models, whose embeddings the caller computes. Unknown words are appended to `unknown`.
+  // Encodes captions with the built-in encoder (recorded on the tape in training) or, for a CLIP
+  // model, with the CLIP encoder attached by attach_clip (frozen, no graph). A CLIP model without one
+  // throws clip_missing_message(). Unknown words (built-in encoder only) are appended to `unknown`.
   Tensor encode_text(const std::vector<std::string>& texts, std::vector<std::string>* unknown = nullptr) const;
   bool has_builtin_text_encoder() const { return text_encoder_ != nullptr; }
+  // True for text models whose config names no built-in encoder: they were trained with CLIP.
+  bool uses_clip() const { return config.cond_mode == "text" && config.text_encoder.is_null(); }
+  // Gives a CLIP model its text encoder: `clip` with MDM's max_text_len for the config's dataset
+  // (20 tokens for humanml and kit). Not saved with the model. A null `clip` is refused for a CLIP
+  // model (with clip_missing_message()); for other models the call does nothing.
+  void attach_clip(std::shared_ptr<const Clip> clip);
+  bool has_text_encoder() const { return text_encoder_ != nullptr || clip_encoder_ != nullptr; }
 
   // The state-dict names whose absence a loader may repair (the two pe tables).
   static std::vector<std::string> regenerable_keys() {
@@ -86,6 +95,7 @@ class Mdm : public Module {
 
  private:
   BuiltinTextEncoder* text_encoder_ = nullptr;
+  std::shared_ptr<const ClipTextEncoder> clip_encoder_;
 };
 
 // MDM checkpoints (nn/checkpoint.h's format). load_mdm builds the model from the file's config,

@@ -6,7 +6,7 @@
 set -euo pipefail
 # chromium runs the HTML viewer's screenshot tests (headless); zlib1g-dev decodes the screenshots.
 packages=(cmake g++ make git pkg-config libxsimd-dev libhdf5-dev libcli11-dev libgtest-dev libbenchmark-dev
-          nlohmann-json3-dev zlib1g-dev chromium)
+          nlohmann-json3-dev zlib1g-dev libicu-dev chromium)
 if [ "${1:-}" = "--peers" ]; then
   # OpenBLAS: without it Debian's torch runs its matrix products on the reference netlib BLAS.
   packages+=(python3-torch python3-h5py python3-numpy libopenblas0-pthread nodejs npm)
