@@ -118,6 +118,7 @@ void add_control(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--guidance-lr", o->c.guidance_lr, "Spatial guidance: the fraction of each Polyak step taken (0, 1]")->capture_default_str();
   add_output_options(cmd, o->out);
+  add_clip_option(cmd);
   cmd->callback([o] {
     std::vector<std::unique_ptr<nn::Mdm>> owned;
     std::vector<const nn::Mdm*> models;

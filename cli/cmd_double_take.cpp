@@ -51,6 +51,7 @@ void add_double_take(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
   add_output_options(cmd, o->out);
+  add_clip_option(cmd);
   cmd->callback([o] {
     if (o->first_only && o->second_only) throw Error("double-take: --first-take-only and --second-take-only exclude each other");
     o->d.second_take = !o->first_only;

@@ -88,6 +88,7 @@ void add_eval(CLI::App& app) {
   prior->add_option("--batch", o->e.batch, "Prompts per sampling batch")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--seed", o->e.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
   prior->add_option("--json", o->f.json, "Also write the scores as JSON here");
+  add_clip_option(prior);
   prior->callback([o] {
     o->e.data = o->f.data;
     run_eval(o->f, [&](const nn::Mdm& model, const train::Evaluator& ev, ProgressFn progress) {
@@ -118,6 +119,7 @@ void add_eval(CLI::App& app) {
   dt->add_option("--max-rows", d->e.dt.max_rows, "Rows per network forward (0: all)")->capture_default_str();
   dt->add_option("--seed", d->e.dt.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
   dt->add_option("--json", d->f.json, "Also write the scores as JSON here");
+  add_clip_option(dt);
   dt->callback([d] {
     d->e.data = d->f.data;
     run_eval(d->f, [&](const nn::Mdm& model, const train::Evaluator& ev, ProgressFn progress) {
@@ -152,6 +154,7 @@ void add_eval(CLI::App& app) {
       ->capture_default_str();
   ctl->add_option("--seed", k->e.seed, "Seed of the motion draw, keyframes and sampling")->capture_default_str();
   ctl->add_option("--json", k->f.json, "Also write the scores as JSON here");
+  add_clip_option(ctl);
   ctl->callback([k] {
     k->e.data = k->f.data;
     std::vector<std::unique_ptr<nn::Mdm>> owned;
@@ -201,7 +204,9 @@ void add_eval(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   com->add_option("--seed", c->e.seed, "Seed of the sampling")->capture_default_str();
   com->add_option("--json", c->json, "Also write the scores as JSON here");
+  add_clip_option(com);
   com->callback([c] {
+    c->e.clip = clip_option();
     if (c->no_text && c->no_prefix) throw Error("eval commdm: --no-text and --no-prefix leave nothing to evaluate");
     if (c->no_prefix) c->e.prefix_models.clear();
     else if (c->e.prefix_models.empty()) c->e.prefix_models = {default_commdm_path("prefix")};

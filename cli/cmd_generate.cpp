@@ -19,11 +19,23 @@ namespace pm::cli {
 std::string default_model_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/prior.h5"; }
 std::string default_evaluator_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/evaluator.h5"; }
 
+namespace {
+std::string g_clip;
+}  // namespace
+
+void add_clip_option(CLI::App* cmd) {
+  cmd->add_option("--clip", g_clip, "CLIP file (tools/convert_checkpoint.py clip) for models whose text encoder is "
+                                    "CLIP (converted official checkpoints)")
+      ->check(CLI::ExistingFile);
+}
+const std::string& clip_option() { return g_clip; }
+
 std::unique_ptr<nn::Mdm> load_prior(const std::string& path) {
   if (!std::filesystem::exists(path))
     throw Error("no model at " + path +
                 (path == default_model_path() ? " (the built-in prior is missing from this checkout)" : ""));
   std::unique_ptr<nn::Mdm> model = nn::load_mdm(path);
+  nn::attach_clip(*model, g_clip);
   model->eval();
   return model;
 }
@@ -71,6 +83,7 @@ void add_generate(CLI::App& app) {
   cmd->add_option("--guidance", o->g.guidance, "Classifier-free guidance scale")->capture_default_str();
   cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
   add_output_options(cmd, o->out);
+  add_clip_option(cmd);
   cmd->callback([o] {
     const std::unique_ptr<nn::Mdm> model = load_prior(o->model);
     o->g.texts = o->texts;
@@ -108,6 +121,7 @@ void add_edit(CLI::App& app) {
   cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
   cmd->add_option("--out", o->out, "Motion file to write (.h5)")->required();
   cmd->add_option("--html", o->html, "Also write the HTML viewer here");
+  add_clip_option(cmd);
   cmd->callback([o] {
     const std::unique_ptr<nn::Mdm> model = load_prior(o->model);
     Progress bar("editing");

@@ -38,19 +38,21 @@ void add_denoise(CLI::App& app) {
   auto* cmd = app.add_subcommand("denoise", "Run the denoiser once (eval mode) and write its x0 prediction: "
                                             "the parity harness for converted checkpoints");
   cmd->add_option("--checkpoint", o->ckpt, "Model checkpoint (.h5)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--input", o->in, "IN.h5 with x_t [B,T,F], t int64 [B], text_embedding [B,clip_dim], "
+  cmd->add_option("--input", o->in, "IN.h5 with x_t [B,T,F], t int64 [B], text_embedding [B,clip_dim] (or a "
+                                    "root attribute `texts`, encoded by the model's text encoder), "
                                     "optional uncond uint8 [B]; for ComMDM checkpoints also other_x_t, and x_t and "
                                     "other_x_t are [B,1+T,F] with the canon frame first")
       ->required()
       ->check(CLI::ExistingFile);
   cmd->add_option("--output", o->out, "OUT.h5 to write x0 [B,T,F] into (ComMDM: [B,1+T,F], frame 0 the canon "
                                       "prediction zero-padded)")->required();
+  add_clip_option(cmd);
   cmd->callback([o, cmd] {
     // The parity harness is fp32 unless --precision was given on this command line.
     const CLI::Option* asked = cmd->get_parent()->get_option_no_throw("--precision");
     if (asked == nullptr || asked->count() == 0) set_inference_precision(Precision::kFp32);
     const PrecisionScope precision;
-    infer::denoise_file(o->ckpt, o->in, o->out);
+    infer::denoise_file(o->ckpt, o->in, o->out, clip_option());
     std::printf("wrote %s\n", o->out.c_str());
   });
 }
@@ -121,6 +123,40 @@ void add_pack(CLI::App& app) {
     nn::save_checkpoint(o->out, ck);
     std::printf("wrote %s (%zu tensors, step %lld)\n", o->out.c_str(), ck.state_dict.size(),
                 static_cast<long long>(ck.step));
+  });
+}
+
+void add_tokenize(CLI::App& app) {
+  struct Opts {
+    std::string clip;
+    std::vector<std::string> texts;
+    int64_t context = 77, pad = 0;
+    bool tokens = false;
+  };
+  auto o = std::make_shared<Opts>();
+  auto* cmd = app.add_subcommand("tokenize", "Print CLIP's token ids for texts, as Python's clip.tokenize(text, "
+                                             "context_length, truncate=True) gives them");
+  cmd->add_option("--clip", o->clip, "CLIP file (tools/convert_checkpoint.py clip)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("texts", o->texts, "Texts (one line of ids each)")->required();
+  cmd->add_option("--context", o->context, "Context length (MDM's HumanML3D models: 22, then padded to 77)")
+      ->capture_default_str()
+      ->check(CLI::Range(int64_t{2}, int64_t{100000}));
+  cmd->add_option("--pad", o->pad, "Zero-pad to this length (default: the context)");
+  cmd->add_flag("--tokens", o->tokens, "Also print each id's vocabulary entry");
+  cmd->callback([o] {
+    const auto clip = nn::load_clip(o->clip);
+    for (const auto& text : o->texts) {
+      const std::vector<int64_t> ids = clip->tokenizer.tokenize(text, o->context, o->pad);
+      std::string line;
+      for (int64_t id : ids) line += (line.empty() ? "" : " ") + std::to_string(id);
+      std::printf("%s\n", line.c_str());
+      if (o->tokens) {
+        std::string t;
+        for (int64_t id : ids)
+          if (id != 0) t += (t.empty() ? "" : " ") + clip->tokenizer.token(id);
+        std::printf("# %s\n", t.c_str());
+      }
+    }
   });
 }
 

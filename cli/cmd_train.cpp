@@ -45,7 +45,9 @@ void add_train(CLI::App& app) {
   prior->add_option("--text-dim", o->model.clip_dim, "Width of the text embedding")->capture_default_str();
   prior->add_option("--diffusion-steps", o->diffusion.steps, "Diffusion steps")->capture_default_str();
   prior->add_option("--noise-schedule", o->diffusion.schedule, "cosine or linear")->capture_default_str();
+  add_clip_option(prior);
   prior->callback([o] {
+    o->clip = clip_option();
     Progress bar("train");
     o->progress = bar.callback();
     const train::TrainResult r = train::train_prior(*o);
@@ -80,7 +82,9 @@ void add_train(CLI::App& app) {
   ctl->add_option("--max-keyframes", f->max_keyframes, "A sparse sample keeps 1 to this many frames")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  add_clip_option(ctl);
   ctl->callback([f, mask_text] {
+    f->clip = clip_option();
     f->masks.clear();
     for (const auto& m : *mask_text)
       for (auto& name : data::parse_mask_names(m)) f->masks.push_back(name);
@@ -142,7 +146,9 @@ void add_train(CLI::App& app) {
   com->add_option("--lr", m->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   com->add_option("--save-every", m->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
   com->add_option("--seed", m->seed, "Seed of every random draw")->capture_default_str();
+  add_clip_option(com);
   com->callback([m] {
+    m->clip = clip_option();
     Progress bar("train");
     m->progress = bar.callback();
     const train::TrainResult r = train::train_commdm(*m);

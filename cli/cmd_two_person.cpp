@@ -24,6 +24,7 @@ std::unique_ptr<nn::ComMdm> load_commdm_model(const std::string& path, const std
                 (path == default_commdm_path(mode) ? " (the built-in " + mode + " block is missing from this checkout)"
                                                     : ""));
   std::unique_ptr<nn::ComMdm> model = nn::load_commdm(path);
+  nn::attach_clip(*model, clip_option());
   model->eval();
   return model;
 }
@@ -66,6 +67,7 @@ void add_two_person(CLI::App& app) {
   cmd->add_flag("--no-block", o->no_block, "Baseline: the frozen priors alone, without the communication block");
   cmd->add_option("--model", o->model, "ComMDM checkpoint (default: the built-in text or prefix block)");
   add_output_options(cmd, o->out);
+  add_clip_option(cmd);
   cmd->callback([o] {
     const bool prefix = !o->prefix.empty();
     if (!prefix && o->texts.empty()) throw Error("two-person: give --text \"...\" or --prefix FILE");

@@ -17,6 +17,7 @@ void add_info(CLI::App& app);
 void add_denoise(CLI::App& app);
 void add_export(CLI::App& app);
 void add_pack(CLI::App& app);
+void add_tokenize(CLI::App& app);
 void add_dataset(CLI::App& app);
 void add_train(CLI::App& app);
 void add_generate(CLI::App& app);
@@ -37,7 +38,13 @@ std::string default_control_path(const std::string& mask);
 // A --model value of the control commands: a checkpoint path, or a shipped model's mask name.
 std::string control_model_path(const std::string& model);
 
-// Loads a prior in eval mode; a missing file gets an error that says so (and, for the default path,
+// --clip CLIP.h5 on a command (one per process, so one value): the CLIP file that models whose text
+// encoder is CLIP need. load_prior and the two-person loader attach it; training and evaluation
+// commands pass it on in their options.
+void add_clip_option(CLI::App* cmd);
+const std::string& clip_option();
+
+// Loads a prior in eval mode, with --clip attached where its text encoder is CLIP; a missing file gets an error that says so (and, for the default path,
 // that the checkout lacks the built-in prior).
 std::unique_ptr<nn::Mdm> load_prior(const std::string& path);
 // Prints the prompt words that the model's vocabulary lacks, by name, to stderr.

@@ -34,6 +34,7 @@ int main(int argc, char** argv) {
   pm::cli::add_denoise(app);
   pm::cli::add_export(app);
   pm::cli::add_pack(app);
+  pm::cli::add_tokenize(app);
   pm::cli::add_train(app);
   pm::cli::add_generate(app);
   pm::cli::add_edit(app);

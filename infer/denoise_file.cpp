@@ -10,7 +10,8 @@
 
 namespace pm::infer {
 
-void denoise_file(const std::string& checkpoint, const std::string& in, const std::string& out) {
+void denoise_file(const std::string& checkpoint, const std::string& in, const std::string& out,
+                  const std::string& clip) {
   const nn::Checkpoint ck = nn::load_checkpoint(checkpoint);
   const bool com = nn::ComMdmConfig::is_commdm(ck.config);
   std::unique_ptr<nn::Mdm> model;
@@ -23,6 +24,7 @@ void denoise_file(const std::string& checkpoint, const std::string& in, const st
     model = nn::mdm_from_checkpoint(ck, checkpoint);
   }
   model->eval();
+  nn::attach_clip(*model, clip);
   const nn::MdmConfig& c = model->config;
 
   h5::File f = h5::File::open(in);
@@ -47,7 +49,17 @@ void denoise_file(const std::string& checkpoint, const std::string& in, const st
     PM_CHECK(v >= 0 && v < steps, in, ": timestep ", v, " is outside [0, ", steps, ")");
   Tensor text;
   if (c.cond_mode == "text") {
-    text = f.read_tensor("/text_embedding");
+    if (!f.exists("/text_embedding") && f.has_attr("/", "texts")) {
+      const auto texts = f.get_attr<std::vector<std::string>>("/", "texts");
+      PM_CHECK(static_cast<int64_t>(texts.size()) == B, in, ": expected ", B, " texts (one per row of x_t), got ",
+               texts.size());
+      NoGradGuard no_grad;
+      text = model->encode_text(texts);
+    } else {
+      PM_CHECK(f.exists("/text_embedding"), in, ": a text model needs text_embedding [", B, ", ", c.clip_dim,
+               "] or a `texts` attribute");
+      text = f.read_tensor("/text_embedding");
+    }
     PM_CHECK(text.shape() == (Shape{B, c.clip_dim}), in, ": text_embedding must be [", B, ", ", c.clip_dim, "], got ",
              text.shape());
   }

@@ -101,7 +101,7 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
   PM_CHECK(opt.samples >= 1, "two-person: expected at least one sample per prompt, got ", opt.samples);
   PM_CHECK(!trained_unconditionally(model), "two-person: this ComMDM was trained in prefix mode (unconditionally), so "
            "it cannot follow text; use a text-mode block (the built-in data/models/commdm_text.h5) or --prefix");
-  PM_CHECK(model.has_builtin_text_encoder(), "two-person: the model has no built-in text encoder");
+  PM_CHECK(model.has_text_encoder(), "two-person: ", nn::clip_missing_message());
   const int64_t max_frames = model.config.extra.value("max_frames", int64_t{data::kMaxFrames});
   PM_CHECK(opt.frames >= 1 && opt.frames <= max_frames, "two-person: a length of ", opt.frames,
            " frames is outside this model's range [1, ", max_frames, "]");

@@ -159,28 +159,31 @@ std::shared_ptr<const Clip> load_clip(const std::string& path) {
            "an MDM checkpoint given as --clip?)");
   ClipTextConfig c = ClipTextConfig::from_json(ck.config);
   const h5::File f = h5::File::open(path);
-  PM_CHECK(f.is_group("/bpe") && f.has_attr("/bpe", "merges"), path, ": no /bpe merges (convert CLIP with "
-           "tools/convert_checkpoint.py clip, which adds the tokenizer)");
-  const auto merges = f.get_attr<std::vector<std::string>>("/bpe", "merges");
+  PM_CHECK(f.is_dataset("/bpe/merges"), path, ": no /bpe/merges (convert CLIP with tools/convert_checkpoint.py "
+           "clip, which adds the tokenizer)");
+  const h5::ByteArray bytes = f.read_uint8("/bpe/merges");
+  std::vector<std::string> merges;
+  for (size_t i = 0; i < bytes.values.size();) {
+    size_t j = i;
+    while (j < bytes.values.size() && bytes.values[j] != '\n') ++j;
+    merges.emplace_back(reinterpret_cast<const char*>(bytes.values.data()) + i, j - i);
+    i = j + 1;
+  }
   PM_CHECK(static_cast<int64_t>(merges.size()) + 512 + 2 == c.vocab_size, path, ": ", merges.size(),
            " BPE merges give a vocabulary of ", merges.size() + 514, " entries, but the token embedding has ",
            c.vocab_size, " rows");
-  HtmlEntities e;
-  if (f.has_attr("/bpe", "entity_names")) {
-    const auto names = f.get_attr<std::vector<std::string>>("/bpe", "entity_names");
-    const auto values = f.get_attr<std::vector<std::string>>("/bpe", "entity_values");
-    PM_CHECK(names.size() == values.size(), path, ": /bpe has ", names.size(), " entity names but ", values.size(),
-             " values");
-    for (size_t i = 0; i < names.size(); ++i) e.named[names[i]] = values[i];
-    const auto codes = f.get_attr<std::vector<std::string>>("/bpe", "invalid_charref_codes");
-    const auto reps = f.get_attr<std::vector<std::string>>("/bpe", "invalid_charref_values");
-    PM_CHECK(codes.size() == reps.size(), path, ": /bpe's invalid_charref_codes and _values differ in length");
-    for (size_t i = 0; i < codes.size(); ++i) e.invalid_charrefs[code_point(codes[i], path)] = reps[i];
-    for (const auto& s : f.get_attr<std::vector<std::string>>("/bpe", "invalid_codepoints"))
-      e.invalid_codepoints.push_back(code_point(s, path));
+  HtmlEntities e = HtmlEntities::basic();
+  if (f.has_attr("/bpe", "html")) {
+    try {
+      const nlohmann::json h = nlohmann::json::parse(f.get_attr<std::string>("/bpe", "html"));
+      e.named = h.at("html5").get<std::map<std::string, std::string>>();
+      for (const auto& [code, text] : h.at("invalid_charrefs").items())
+        e.invalid_charrefs[code_point(code, path)] = text.get<std::string>();
+      e.invalid_codepoints = h.at("invalid_codepoints").get<std::vector<uint32_t>>();
+    } catch (const nlohmann::json::exception& ex) {
+      throw Error(path + ": /bpe's html tables are not what the converter writes: " + ex.what());
+    }
     std::sort(e.invalid_codepoints.begin(), e.invalid_codepoints.end());
-  } else {
-    e = HtmlEntities::basic();
   }
   auto clip = std::make_shared<Clip>(Clip{ClipTokenizer(merges, std::move(e)), nullptr, path});
   Generator init(0);

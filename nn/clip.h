@@ -97,10 +97,10 @@ int64_t clip_max_text_len(const std::string& dataset);
 
 // A CLIP file (tools/convert_checkpoint.py clip): nn/checkpoint.h's layout with the text tower's
 // state dict (fp16 or fp32 datasets), config {"type": "clip", vocab_size, context_length, width,
-// heads, layers, embed_dim}, and /bpe with attribute "merges" (string list) and the HTML tables
-// (attributes entity_names, entity_values, invalid_charref_codes, invalid_charref_values,
-// invalid_codepoints). Throws naming the file for anything missing, or a vocabulary size that is
-// not the merges' (512 + merges + 2).
+// heads, layers, embed_dim}, /bpe/merges (uint8: the merges' UTF-8 lines joined by '\n') and, on
+// /bpe, the attribute "html": JSON {"html5": {name: text}, "invalid_charrefs": {code: text},
+// "invalid_codepoints": [code, ...]} from Python's html module. Throws naming the file for
+// anything missing, or a vocabulary size that is not the merges' (512 + merges + 2).
 std::shared_ptr<const Clip> load_clip(const std::string& path);
 // What a CLIP model without --clip is told (how to make the file).
 std::string clip_missing_message();

@@ -5,6 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <map>
+#include <mutex>
 
 namespace pm::nn {
 
@@ -122,6 +125,20 @@ void Mdm::attach_clip(std::shared_ptr<const Clip> clip) {
   PM_CHECK(clip->model->config.embed_dim == config.clip_dim, "MDM: the model expects ", config.clip_dim,
            "-wide text embeddings, but ", clip->path, " gives ", clip->model->config.embed_dim);
   clip_encoder_ = std::make_shared<ClipTextEncoder>(std::move(clip), clip_max_text_len(config.dataset));
+}
+
+void attach_clip(Mdm& m, const std::string& clip_path) {
+  if (clip_path.empty() || !m.uses_clip()) return;
+  static std::mutex mu;
+  static std::map<std::string, std::shared_ptr<const Clip>> cache;
+  std::shared_ptr<const Clip> clip;
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    auto& slot = cache[std::filesystem::absolute(clip_path).lexically_normal().string()];
+    if (!slot) slot = load_clip(clip_path);
+    clip = slot;
+  }
+  m.attach_clip(std::move(clip));
 }
 
 Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B) const {

@@ -110,6 +110,10 @@ void check_pe_tables(const NamedTensors& state, const std::string& path);
 // equal to a fresh model's), so a shipped file need not carry 2 × 5000 × D floats. Returns how many.
 int64_t drop_regenerable_tables(Checkpoint& ck);
 
+// Attaches the CLIP file at `clip_path` to a CLIP model (nothing for "" or a model with the built-in
+// encoder). Files are read once per process and shared between models (blends, ComMDM persons).
+void attach_clip(Mdm& m, const std::string& clip_path);
+
 // Writes the model's state dict and config (plus any extra config keys, optimizer state, step).
 void save_mdm(const std::string& path, const Mdm& m, const NamedTensors& optimizer = {}, int64_t step = -1);
 

@@ -133,7 +133,10 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
   std::vector<std::unique_ptr<nn::ComMdm>> prefix_models;
   for (const auto& p : opt.prefix_models) prefix_models.push_back(nn::load_commdm(p)), prefix_models.back()->eval();
   std::unique_ptr<nn::ComMdm> text_model;
-  if (!opt.text_model.empty()) text_model = nn::load_commdm(opt.text_model), text_model->eval();
+  if (!opt.text_model.empty()) {
+    text_model = nn::load_commdm(opt.text_model), text_model->eval();
+    nn::attach_clip(*text_model, opt.clip);
+  }
 
   // One progress total over every sampling run.
   const nn::ComMdm& any = prefix_models.empty() ? *text_model : *prefix_models.front();

@@ -43,6 +43,7 @@ struct ComMdmEvalOptions {
   std::string data;                      // two-person corpus folder (with labels.json for text)
   std::vector<std::string> prefix_models;  // prefix-mode ComMDM checkpoints (the first also runs no_block)
   std::string text_model;                // text-mode ComMDM checkpoint ("" skips the text part)
+  std::string clip;                      // the CLIP file, for a text model whose text encoder is CLIP
   int64_t crops = 3;                     // windows per validation sequence
   int64_t prefix = 20, frames = 80;      // known and total frames (after the canon frame) of a window
   int64_t text_frames = 120;

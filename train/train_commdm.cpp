@@ -118,9 +118,9 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   }
   const nn::MdmConfig& mc = model->config;
   const infer::GaussianDiffusion diffusion(infer::training_diffusion(*model));
-  const bool builtin_text = model->has_builtin_text_encoder();
-  PM_CHECK(opt.mode == "prefix" || builtin_text,
-           "train commdm: text mode needs the prior's built-in text encoder (CLIP models come in step 9)");
+  nn::attach_clip(*model, opt.clip);
+  const bool has_text = model->has_text_encoder();
+  PM_CHECK(opt.mode == "prefix" || has_text, "train commdm: text mode: ", nn::clip_missing_message());
 
   // AdamW over the block only: the prior's parameters get no state and no work.
   nn::FlatParameters flat = nn::flatten_parameters(*model->multi_person);
@@ -174,7 +174,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     std::vector<uint8_t> uncond;
     {
       NoGradGuard no_grad;  // the text encoder is part of the frozen prior
-      if (builtin_text) text = model->encode_text(d.texts);
+      if (has_text) text = model->encode_text(d.texts);
       else text = Tensor::zeros(Shape{B, mc.clip_dim});  // prefix mode: every row is unconditional
     }
     if (opt.mode == "prefix") uncond.assign(static_cast<size_t>(B), 1);

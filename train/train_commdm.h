@@ -22,6 +22,7 @@ namespace pm::train {
 
 struct ComMdmTrainOptions {
   std::string prior;  // single-person prior checkpoint (a fresh run)
+  std::string clip;   // the CLIP file, for text mode on a prior whose text encoder is CLIP
   std::string data;   // two-person corpus folder (new_joint_vecs/<split>, canon_data, text)
   std::string splits = "train";  // comma-separated
   std::string mode = "text";     // text or prefix

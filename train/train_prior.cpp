@@ -115,6 +115,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   if (opt.keyframe_prob > 0) settings["keyframes"] = opt.keyframe_prob, settings["max_keyframes"] = opt.max_keyframes;
   if (opt.resume) {
     model = nn::load_mdm(opt.out, &resumed);
+    nn::attach_clip(*model, opt.clip);
     ResumePoint at = resume_point(what, opt.out, resumed);
     step = at.step;
     log_rows = std::move(at.log_rows);
@@ -133,8 +134,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   } else if (finetune) {
     const nn::Checkpoint prior = nn::load_checkpoint(opt.init_from);
     model = nn::mdm_from_checkpoint(prior, opt.init_from);
-    PM_CHECK(model->has_builtin_text_encoder(), what, ": ", opt.init_from,
-             " uses CLIP text embeddings; fine-tuning needs a prior with the built-in text encoder (CLIP comes in step 9)");
+    nn::attach_clip(*model, opt.clip);
+    PM_CHECK(model->has_text_encoder(), what, ": ", opt.init_from, ": ", nn::clip_missing_message());
     nlohmann::json& extra = model->config.extra;
     // A converted prior carries no normalisation: the corpus's statistics are used and recorded.
     if (!extra.contains("normalization"))
@@ -147,7 +148,12 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     extra["filter_noise"] = true;
   } else {
     nn::MdmConfig c = opt.model;
-    if (c.text_encoder.is_null()) {
+    std::shared_ptr<const nn::Clip> clip;
+    if (!opt.clip.empty()) {  // CLIP text: no built-in encoder; embeddings as wide as CLIP's
+      clip = nn::load_clip(opt.clip);
+      c.text_encoder = nullptr;
+      c.clip_dim = clip->model->config.embed_dim;
+    } else if (c.text_encoder.is_null()) {
       std::vector<std::string> captions;
       for (int64_t i = 0; i < ds.size(); ++i)
         for (const auto& line : ds.texts(i)) captions.push_back(line.caption);
@@ -164,7 +170,10 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     c.extra["normalization"] = {{"mean", ds.mean().to_vector()}, {"std", ds.std_dev().to_vector()}};
     Generator init(opt.seed ^ 0x9E3779B97F4A7C15ull);
     model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
+    nn::attach_clip(*model, opt.clip);
   }
+  PM_CHECK(model->has_text_encoder() || model->config.cond_mode != "text", what, ": ", opt.resume ? opt.out : opt.init_from,
+           ": ", nn::clip_missing_message());
   PM_CHECK(model->config.input_feats() == ds.mean().numel(), what, ": the model has ", model->config.input_feats(),
            " features, the corpus ", ds.mean().numel());
   model->config.extra["train"] = settings;

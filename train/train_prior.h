@@ -26,6 +26,9 @@ struct PriorTrainOptions {
   // normalisation and diffusion process; `model` and `diffusion` are then ignored. The optimizer
   // starts fresh and the step counter at 0, so `steps` counts fine-tuning steps.
   std::string init_from;
+  // The CLIP file (nn/clip.h) for models whose text encoder is CLIP: a converted prior to fine-tune
+  // or resume, or a fresh prior trained on CLIP text embeddings instead of the built-in encoder.
+  std::string clip;
   // Inpainting mask names (data/masks.h): these features of x_t are √ᾱ_t·x0, never noised, in
   // every training step (InpaintingGaussianDiffusion). Stored in the config as "inpainting_mask".
   std::vector<std::string> masks;
