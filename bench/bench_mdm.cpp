@@ -2,7 +2,8 @@
 // T 196): one eval-mode forward at batch 2 (one CFG pair), 20 and 64, and one training step
 // (forward, backward, AdamW) at batch 64; and one ComMDM training step at batch 64 (both persons
 // through the frozen prior, the communication block forward and backward for person 0, AdamW on the
-// block). bench/compare runs the PyTorch and ONNX Runtime peers beside it and prints the ratios.
+// block); and CLIP ViT-B/32's text tower encoding a batch of prompts (once per prompt per run, so
+// not on the sampling path, but what a user waits for before step one). bench/compare runs the PyTorch and ONNX Runtime peers beside it and prints the ratios.
 // Each benchmark reports the process's peak resident memory (peak_RSS_MB): run one per process
 // (bench/compare does) for a per-benchmark figure.
 // Before timing, each benchmark checks its forward: finite, identical on a second run, and row 0
@@ -15,6 +16,7 @@
 #include <cmath>
 
 #include "bench/common.h"
+#include "nn/clip.h"
 #include "nn/commdm.h"
 #include "nn/mdm.h"
 #include "nn/optim.h"
@@ -216,6 +218,34 @@ void BM_commdm_train_step(benchmark::State& state) {
   state.counters["peak_RSS_MB"] = peak_rss_mb();
 }
 BENCHMARK(BM_commdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+
+// CLIP ViT-B/32's text tower (width 512, 12 layers, 8 heads, QuickGELU) on B prompts of L tokens
+// (MDM's HumanML3D context is 22, so encode() runs at most 22 positions). Checked first: finite, and
+// row 0 equal (to 1e-5) to a batch-1 forward of the same ids.
+void BM_clip_encode(benchmark::State& state) {
+  const int64_t B = state.range(0), L = 22;
+  pm::Generator init(3);
+  const pm::nn::ClipTextModel clip(pm::nn::ClipTextConfig{}, init);
+  std::vector<int64_t> ids(B * L);
+  for (int64_t b = 0; b < B; ++b)
+    for (int64_t l = 0; l < L; ++l) ids[b * L + l] = l == 0 ? 49406 : l == L - 1 ? 49407 : (b * 131 + l * 977) % 49000;
+  const pm::IndexTensor tok(pm::Shape{B, L}, ids);
+  pm::NoGradGuard no_grad;
+  try {
+    const pm::Tensor a = clip.forward(tok);
+    for (int64_t i = 0; i < a.numel(); ++i) PM_CHECK(std::isfinite(a.data()[i]), "CLIP: non-finite output at ", i);
+    const pm::Tensor one = clip.forward(pm::IndexTensor(pm::Shape{1, L}, std::vector<int64_t>(ids.begin(), ids.begin() + L)));
+    pm::bench::check_close(one.data(), a.data(), static_cast<long>(one.numel()), 1e-5, "CLIP row 0");
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  timed_loop(state, [&] { benchmark::DoNotOptimize(clip.forward(tok).data()); });
+  const double W = 512, per_token = 12 * (2 * W * 3 * W + 2 * W * W + 2 * 2 * W * 4 * W + 2 * 2 * L * W);
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(1e-9 * (B * L * per_token + B * 2 * W * W), benchmark::Counter::kIsIterationInvariantRate);
+}
+BENCHMARK(BM_clip_encode)->ArgName("B")->Arg(1)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 

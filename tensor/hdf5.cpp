@@ -21,6 +21,7 @@ static_assert(std::is_same_v<herr_t, int>, "pm::h5::Handle assumes herr_t is int
 
 namespace {
 
+
 constexpr size_t kMaxListed = 20;  // names shown in "found: ..." hints before "and N more"
 
 // HDF5 prints its whole error stack to stderr by default; we turn each failure into a pm::Error
@@ -424,6 +425,40 @@ void File::write_uint8(const std::string& path, const std::vector<uint8_t>& valu
        ": cannot write dataset ", abs_path(path));
 }
 
+// IEEE binary16 -> binary32, exactly (subnormals, infinities and NaNs included).
+float half_to_float(uint16_t h) {
+  const uint32_t sign = static_cast<uint32_t>(h & 0x8000u) << 16, exp = (h >> 10) & 0x1fu, man = h & 0x3ffu;
+  uint32_t bits;
+  if (exp == 0x1f) {
+    bits = sign | 0x7f800000u | (man << 13);
+  } else if (exp != 0) {
+    bits = sign | ((exp + 112) << 23) | (man << 13);
+  } else if (man == 0) {
+    bits = sign;
+  } else {  // subnormal: normalise
+    int e = -1;
+    uint32_t m = man;
+    do {
+      ++e;
+      m <<= 1;
+    } while ((m & 0x400u) == 0);
+    bits = sign | (static_cast<uint32_t>(112 - e) << 23) | ((m & 0x3ffu) << 13);
+  }
+  float f;
+  std::memcpy(&f, &bits, sizeof f);
+  return f;
+}
+
+namespace {
+// IEEE binary16, little-endian (what numpy's float16 writes; HDF5 1.10 predefines no such type).
+bool is_ieee_half(hid_t t) {
+  size_t spos, epos, esize, mpos, msize;
+  return H5Tget_class(t) == H5T_FLOAT && H5Tget_size(t) == 2 && H5Tget_order(t) == H5T_ORDER_LE &&
+         H5Tget_fields(t, &spos, &epos, &esize, &mpos, &msize) >= 0 && spos == 15 && epos == 10 && esize == 5 &&
+         mpos == 0 && msize == 10 && H5Tget_ebias(t) == 15;
+}
+}  // namespace
+
 Tensor File::read_tensor(const std::string& path_in) const {
   const std::string path = abs_path(path_in);
   Handle ds = open_dataset(path);
@@ -431,9 +466,18 @@ Tensor File::read_tensor(const std::string& path_in) const {
   PM_CHECK(H5Tget_class(info.type.get()) == H5T_FLOAT, path_, ": dataset ", path, " has type ",
            type_name(info.type.get()), ", expected float32");
   Tensor t = Tensor::empty(info.shape);
-  if (t.numel() > 0)
-    ok(H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()), path_,
-       ": cannot read dataset ", path, " (file damaged or truncated?)");
+  if (t.numel() == 0) return t;
+  if (is_ieee_half(info.type.get())) {
+    // fp16 (CLIP's weights): read the raw halves and widen them here; HDF5's own float-to-float
+    // conversion walks bits one at a time and takes seconds for CLIP's 63M weights. Exact either way.
+    std::vector<uint16_t> h(static_cast<size_t>(t.numel()));
+    ok(H5Dread(ds.get(), info.type.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, h.data()), path_, ": cannot read dataset ", path,
+       " (file damaged or truncated?)");
+    for (size_t i = 0; i < h.size(); ++i) t.data()[i] = half_to_float(h[i]);
+    return t;
+  }
+  ok(H5Dread(ds.get(), H5T_NATIVE_FLOAT, H5S_ALL, H5S_ALL, H5P_DEFAULT, t.data()), path_, ": cannot read dataset ", path,
+     " (file damaged or truncated?)");
   return t;
 }
 

@@ -33,6 +33,9 @@ struct ByteArray {
   std::vector<uint8_t> values;
 };
 
+// IEEE binary16 bits -> float, exactly (how fp16 datasets are read).
+float half_to_float(uint16_t h);
+
 // An owned HDF5 identifier: closes itself with the matching H5*close. Move-only.
 class Handle {
  public:

@@ -63,6 +63,23 @@ TEST_F(ConvertCli, ConvertedModelsSampleWithClip) {
             0)
       << out;
   EXPECT_TRUE(std::filesystem::exists(path("c.h5")));
+  // DoubleTake and two-person text on the converted prior and ComMDM.
+  ASSERT_EQ(run("double-take --model " + fixture("converted/mdm.h5") + " --text 'a person walks' --text 'a person jumps'"
+                " --seconds 2 --handshake 6 --blend 3 --steps 4 --clip " + fixture("converted/clip.h5") + " --out " +
+                    path("d.h5"),
+                out),
+            0)
+      << out;
+  ASSERT_EQ(run("two-person --model " + fixture("converted/commdm.h5") + " --text 'two people dance' --frames 16"
+                " --steps 4 --clip " + fixture("converted/clip.h5") + " --out " + path("p.h5"),
+                out),
+            0)
+      << out;
+  EXPECT_NE(run("two-person --model " + fixture("converted/commdm.h5") + " --text 'two people dance' --frames 16"
+                " --steps 4 --out " + path("p2.h5"),
+                out),
+            0);
+  EXPECT_TRUE(testing::contains(out, "--clip CLIP.h5")) << out;
 }
 
 bool have_python_peers() {

@@ -409,5 +409,23 @@ TEST_F(H5, BadFilesGiveErrorsNotCrashes) {
   expect_error(directory, "is a directory");
 }
 
+TEST(Hdf5, HalfToFloatIsExactForEveryHalf) {
+  // Every one of the 65,536 bit patterns: the value is sign · 2^(e−15) · (1 + m/1024) (normal),
+  // sign · 2^−14 · m/1024 (subnormal), ±inf, or a NaN keeping its payload in the top mantissa bits.
+  for (uint32_t h = 0; h < 65536; ++h) {
+    const float f = h5::half_to_float(static_cast<uint16_t>(h));
+    const uint32_t e = (h >> 10) & 0x1f, m = h & 0x3ff;
+    const double sign = (h & 0x8000) ? -1.0 : 1.0;
+    if (e == 0x1f) {
+      if (m == 0) ASSERT_EQ(f, static_cast<float>(sign * INFINITY)) << h;
+      else ASSERT_TRUE(std::isnan(f)) << h;
+      continue;
+    }
+    const double want = e == 0 ? sign * std::ldexp(m / 1024.0, -14) : sign * std::ldexp(1.0 + m / 1024.0, static_cast<int>(e) - 15);
+    ASSERT_EQ(static_cast<double>(f), want) << h;
+    ASSERT_EQ(std::signbit(f), (h & 0x8000) != 0) << h;
+  }
+}
+
 }  // namespace
 }  // namespace pm
