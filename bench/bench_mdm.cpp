@@ -170,9 +170,15 @@ void BM_mdm_train_step(benchmark::State& state) {
 }
 BENCHMARK(BM_mdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 
-// ComMDM (split 8, in_both_out_cur, 2 block layers) on the full-size prior: train_commdm's step.
-void BM_commdm_train_step(benchmark::State& state) {
+// ComMDM (split 8, in_both_out_cur, 2 block layers) on the full-size prior: train_commdm's step,
+// with the frozen prior's linear layers in `prior` precision (train commdm --prior-precision).
+void commdm_train_step(benchmark::State& state, pm::Precision prior) {
   const int64_t B = state.range(0);
+  if (prior == pm::Precision::kBf16 && !pm::kernels::bf16_supported()) {
+    state.SkipWithError("no AVX512-BF16 on this CPU");
+    return;
+  }
+  const pm::PrecisionScope scope(prior);
   pm::Generator init(1), g(2), drop(3);
   pm::nn::ComMdmConfig c;
   pm::nn::ComMdm model(c, init);
@@ -217,7 +223,10 @@ void BM_commdm_train_step(benchmark::State& state) {
   state.counters["GFLOP/s"] = benchmark::Counter(1e-9 * flops, benchmark::Counter::kIsIterationInvariantRate);
   state.counters["peak_RSS_MB"] = peak_rss_mb();
 }
+void BM_commdm_train_step(benchmark::State& state) { commdm_train_step(state, pm::Precision::kFp32); }
+void BM_commdm_train_step_bf16(benchmark::State& state) { commdm_train_step(state, pm::Precision::kBf16); }
 BENCHMARK(BM_commdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+BENCHMARK(BM_commdm_train_step_bf16)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 
 // CLIP ViT-B/32's text tower (width 512, 12 layers, 8 heads, QuickGELU) on B prompts of L tokens
 // (MDM's HumanML3D context is 22, so encode() runs at most 22 positions). Checked first: finite, and

@@ -148,12 +148,18 @@ void add_tokenize(CLI::App& app) {
     for (const auto& text : o->texts) {
       const std::vector<int64_t> ids = clip->tokenizer.tokenize(text, o->context, o->pad);
       std::string line;
-      for (int64_t id : ids) line += (line.empty() ? "" : " ") + std::to_string(id);
+      for (int64_t id : ids) {
+        if (!line.empty()) line += ' ';
+        line += std::to_string(id);
+      }
       std::printf("%s\n", line.c_str());
       if (o->tokens) {
         std::string t;
-        for (int64_t id : ids)
-          if (id != 0) t += (t.empty() ? "" : " ") + clip->tokenizer.token(id);
+        for (int64_t id : ids) {  // up to EOT: the zeros after it are padding (id 0 is also '!')
+          if (!t.empty()) t += ' ';
+          t += clip->tokenizer.token(id);
+          if (id == clip->tokenizer.eot()) break;
+        }
         std::printf("# %s\n", t.c_str());
       }
     }

@@ -139,6 +139,10 @@ void add_train(CLI::App& app) {
   com->add_option("--com-heads", m->block.heads, "Heads of the block's transformer")->capture_default_str();
   com->add_option("--com-ff-size", m->block.ff_size, "Feed-forward width of the block's transformer")->capture_default_str();
   com->add_flag("--prior-dropout", m->block.prior_dropout, "Dropout inside the frozen prior too (the original's accident)");
+  com->add_option("--prior-precision", m->prior_precision, "The frozen prior's linear layers: fp32 (exact) or bf16 "
+                                                           "(AVX512-BF16: faster, the block still trains in fp32)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   com->add_option("--max-train", m->max_train, "Train on the first N sequences only, with their mirrors (0: all)")
       ->capture_default_str();
   com->add_option("--steps", m->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);

@@ -76,6 +76,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   nlohmann::json settings = {{"mode", opt.mode},   {"prefix", opt.prefix}, {"max_train", opt.max_train},
                              {"splits", opt.splits}, {"batch", opt.batch},   {"lr", opt.lr},
                              {"seed", opt.seed}};
+  const Precision prior_precision = parse_precision(opt.prior_precision);
+  if (prior_precision != Precision::kFp32) settings["prior_precision"] = opt.prior_precision;  // absent: fp32
   nlohmann::json now, stored;  // a resumed run's settings and the run's record, checked once the data is read
   if (opt.resume) {
     model = nn::load_commdm(opt.out, &resumed);
@@ -85,6 +87,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     // The block's shape comes from the file; options asking for another one are refused too.
     const nn::ComMdmConfig& have = model->com_config;
     now = settings, stored = model->config.extra.value("train_commdm", nlohmann::json::object());
+    now["prior_precision"] = opt.prior_precision;
+    if (!stored.contains("prior_precision")) stored["prior_precision"] = "fp32";
     const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
         {"func", opt.block.func, have.func},
         {"com_layers", opt.block.layers, have.layers},
@@ -159,6 +163,9 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     return std::async(std::launch::async, make_batch, std::cref(ds), std::cref(opt), at, diffusion.num_steps());
   };
   if (step < opt.steps) next = launch(step);
+  // One scope for the whole run: the frozen weights are packed once (bf16) and never change; the
+  // block's layers record a graph, so they never use the packs.
+  const PrecisionScope prior_scope(prior_precision);
   while (step < opt.steps) {
     StepBatch b = next.get();
     if (step + 1 < opt.steps) next = launch(step + 1);

@@ -29,6 +29,10 @@ struct ComMdmTrainOptions {
   std::string out;    // checkpoint to write; the loss log goes to out + ".loss.csv"
   bool resume = false;
   nn::ComMdmConfig block;  // split, func, layers, heads, ff_size, prior_dropout (prior: from the file)
+  // The frozen prior's linear layers (everything before the block, which records no graph):
+  // "fp32" (exact, the default) or "bf16" (packed bf16 weights, fp32 accumulation, as
+  // --precision bf16 sampling; AVX512-BF16 only). The block and output_process train in fp32.
+  std::string prior_precision = "fp32";
   int64_t max_train = 0;   // use only the first N sequences (0: all)
   int64_t prefix = 20;     // prefix mode: known frames after the canon frame
   int64_t batch = 64;

@@ -155,6 +155,16 @@ PrecisionScope::PrecisionScope() {
   }
 }
 
+PrecisionScope::PrecisionScope(Precision p) {
+  PM_CHECK(p == Precision::kFp32 || kernels::bf16_supported(),
+           "bf16 needs AVX512-BF16, which this CPU does not have (cpuid); use fp32");
+  if (t_cache == nullptr) {
+    cache_ = std::make_unique<Cache>();
+    cache_->precision = p;
+    t_cache = cache_.get();
+  }
+}
+
 PrecisionScope::~PrecisionScope() {
   if (cache_) t_cache = nullptr;
 }

@@ -32,6 +32,9 @@ Precision inference_precision();
 class PrecisionScope {
  public:
   PrecisionScope();
+  // With this precision rather than the inference precision (training's frozen prior; throws for
+  // bf16 without AVX512-BF16).
+  explicit PrecisionScope(Precision p);
   ~PrecisionScope();
   PrecisionScope(const PrecisionScope&) = delete;
   PrecisionScope& operator=(const PrecisionScope&) = delete;

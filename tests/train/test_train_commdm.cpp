@@ -12,6 +12,7 @@
 #include "nn/commdm.h"
 #include "support/expect.h"
 #include "support/temp_dir.h"
+#include "tensor/kernels/gemm_bf16.h"
 #include "train/train_commdm.h"
 
 namespace pm {
@@ -81,6 +82,30 @@ TEST_F(TrainComMdm, OnlyTheBlockChangesAndResumeIsExact) {
   EXPECT_EQ(b.step, 10);
   EXPECT_EQ(tensors(b.state_dict), trained);
   EXPECT_EQ(tensors(b.optimizer), tensors(a.optimizer));
+}
+
+TEST_F(TrainComMdm, Bf16PriorPrecisionTrainsTheBlockAndResumesExactly) {
+  if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  train::ComMdmTrainOptions fp32 = options("fp32.h5", 4), straight = options("bf16.h5", 4);
+  straight.prior_precision = "bf16";
+  train::train_commdm(fp32);
+  const train::TrainResult r = train::train_commdm(straight);
+  EXPECT_TRUE(std::isfinite(r.loss));
+  const auto a = tensors(nn::load_checkpoint(straight.out).state_dict), f = tensors(nn::load_checkpoint(fp32.out).state_dict);
+  for (const auto& [k, v] : tensors(nn::split_prior_state(prior_->state_dict(), 1))) EXPECT_EQ(a.at(k), v) << k;
+  EXPECT_NE(a.at("multi_person.canon_out.weight"), f.at("multi_person.canon_out.weight"));  // bf16 really ran
+  train::ComMdmTrainOptions half = options("half.h5", 2);
+  half.prior_precision = "bf16";
+  train::train_commdm(half);
+  train::ComMdmTrainOptions other = half;
+  other.steps = 4, other.resume = true, other.prior_precision = "fp32";
+  testing::expect_error([&] { train::train_commdm(other); }, {"--prior-precision", "\"bf16\"", "\"fp32\""});
+  half.steps = 4, half.resume = true;
+  train::train_commdm(half);
+  EXPECT_EQ(tensors(nn::load_checkpoint(half.out).state_dict), a);
+  train::ComMdmTrainOptions bad = options("bad.h5", 1);
+  bad.prior_precision = "fp16";
+  testing::expect_error([&] { train::train_commdm(bad); }, {"fp16"});
 }
 
 TEST_F(TrainComMdm, PrefixModeAndMaxTrain) {
