@@ -5,6 +5,7 @@
 // and the converter refuses unknown keys, missing keys and unsupported datasets by name.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -40,7 +41,10 @@ TEST_F(ConvertCli, TokenizePrintsMdmsTokenIds) {
     std::string line;
     ASSERT_TRUE(std::getline(lines, line)) << out;
     std::string want;
-    for (int64_t j = 0; j < 77; ++j) want += (j ? " " : "") + std::to_string(ids.values[row * 77 + j]);
+    for (int64_t j = 0; j < 77; ++j) {
+      if (j) want += ' ';
+      want += std::to_string(ids.values[row * 77 + j]);
+    }
     EXPECT_EQ(line, want) << texts[row];
   }
   EXPECT_NE(run("tokenize --clip " + fixture("converted/mdm.h5") + " 'x'", out), 0);
@@ -80,6 +84,31 @@ TEST_F(ConvertCli, ConvertedModelsSampleWithClip) {
                 out),
             0);
   EXPECT_TRUE(testing::contains(out, "--clip CLIP.h5")) << out;
+}
+
+TEST_F(ConvertCli, DenoiseParityOfAConvertedModelWithClipText) {
+  const h5::File e = h5::File::open(fixture("expected.h5"));
+  {
+    h5::File f = h5::File::create(path("in.h5"));
+    f.write("/x_t", e.read_tensor("/mdm/x_t"));
+    f.write("/t", e.read_int64("/mdm/t"));
+    const h5::ByteArray u = e.read_uint8("/mdm/uncond");
+    f.write_uint8("/uncond", u.values, u.shape);
+    f.set_attr("/", "texts", e.get_attr<std::vector<std::string>>("/mdm", "texts"));
+    f.close();
+  }
+  std::string out;
+  ASSERT_EQ(run("denoise --checkpoint " + fixture("converted/mdm.h5") + " --input " + path("in.h5") + " --output " +
+                    path("out.h5") + " --clip " + fixture("converted/clip.h5"),
+                out),
+            0)
+      << out;
+  const Tensor got = h5::File::open(path("out.h5")).read_tensor("/x0"), want = e.read_tensor("/mdm/x0");
+  ASSERT_EQ(got.shape(), want.shape());
+  double err = 0, ref = 0;
+  for (int64_t i = 0; i < got.numel(); ++i)
+    err = std::max(err, std::abs(double(got.data()[i]) - want.data()[i])), ref = std::max(ref, std::abs(double(want.data()[i])));
+  EXPECT_LT(err / ref, 1e-5);  // fp32 on both sides (denoise runs fp32 unless --precision is given)
 }
 
 bool have_python_peers() {
