@@ -22,7 +22,7 @@ void add_train(CLI::App& app) {
   train->require_subcommand(1);
   auto o = std::make_shared<train::PriorTrainOptions>();
   o->model.latent_dim = 256, o->model.layers = 4, o->model.heads = 4, o->model.ff_size = 512, o->model.clip_dim = 256;
-  auto* prior = train->add_subcommand("prior", "Train an MDM prior and its built-in text encoder");
+  auto* prior = train->add_subcommand("prior", "Train an MDM prior and its built-in text encoder (or on CLIP text with --clip)");
   prior->add_option("--data", o->data, "HumanML3D-layout folder (e.g. from `priormdm dataset synth`)")
       ->required()
       ->check(CLI::ExistingDirectory);

@@ -12,8 +12,9 @@
 //
 // Precision: OpenAI's checkpoint stores the weights in fp16 and MDM runs CLIP in fp16 on the GPU.
 // We load those fp16 weights exactly (widened to fp32) and compute in fp32, so our embeddings are the
-// exact-arithmetic value of the same weights; the original's fp16 arithmetic differs from it by
-// roughly fp16 rounding (measured on the parity model: see tests/parity/make_clip_fixtures.py and the README).
+// exact-arithmetic value of the same weights; the original's fp16 arithmetic differs from it by about
+// 1e-3 of the embedding's scale (emulated on ViT-B/32's geometry by tests/parity/make_converter_fixtures.py;
+// see the README).
 #pragma once
 
 #include <memory>

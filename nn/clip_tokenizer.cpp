@@ -164,8 +164,8 @@ Text unescape(const Text& s, const HtmlEntities& e) {
   return out;
 }
 
-// ftfy.fix_text's default fixes that apply to well-formed text (see the header).
-Text ftfy_like(const Text& in, const HtmlEntities& e) {
+// One pass of ftfy.fix_text's default fixes that apply to well-formed text, in ftfy's order (see the header).
+Text ftfy_pass(const Text& in, const HtmlEntities& e) {
   // unescape_html="auto": entities of the complete form &[#0-9A-Za-z]{1,24}; are unescaped, per line,
   // until a line containing '<' is met (ftfy then stops for the rest of the text).
   Text t;
@@ -201,9 +201,8 @@ Text ftfy_like(const Text& in, const HtmlEntities& e) {
   }
   Text out;
   out.reserve(t.size());
-  for (size_t i = 0; i < t.size(); ++i) {
-    const char32_t c = t[i];
-    if (c == 0x1B && i + 1 < t.size() && t[i + 1] == U'[') {  // remove_terminal_escapes: ESC [ [0-9;]* [A-Za-z]
+  for (size_t i = 0; i < t.size(); ++i) {  // remove_terminal_escapes: ESC [ [0-9;]* [A-Za-z]
+    if (t[i] == 0x1B && i + 1 < t.size() && t[i + 1] == U'[') {
       size_t k = i + 2;
       while (k < t.size() && ((t[k] >= U'0' && t[k] <= U'9') || t[k] == U';')) ++k;
       if (k < t.size() && ((t[k] >= U'a' && t[k] <= U'z') || (t[k] >= U'A' && t[k] <= U'Z'))) {
@@ -211,18 +210,46 @@ Text ftfy_like(const Text& in, const HtmlEntities& e) {
         continue;
       }
     }
-    if (c == 0x02BC || (c >= 0x2018 && c <= 0x201B)) out.push_back(U'\'');  // uncurl_quotes
-    else if (c >= 0x201C && c <= 0x201F) out.push_back(U'"');
-    else if (c == 0xFB05) out += U"\u017Ft";  // ftfy keeps the long s of ﬅ
+    out.push_back(t[i]);
+  }
+  t.swap(out);
+  out.clear();
+  for (char32_t c : t) {
+    if (c >= 0x80 && c <= 0x9F) {  // fix_c1_controls: Windows-1252's characters (Python's html table)
+      auto it = e.invalid_charrefs.find(static_cast<uint32_t>(c));
+      if (it != e.invalid_charrefs.end()) {
+        out += decode_utf8(it->second);
+        continue;
+      }
+    }
+    if (c == 0xFB05) out += U"\u017Ft";  // fix_latin_ligatures (ftfy keeps the long s of ﬅ)
     else if (c == 0x0132 || c == 0x0133 || c == 0x0149 || (c >= 0x01C4 && c <= 0x01CC) || (c >= 0x01F1 && c <= 0x01F3) ||
              (c >= 0xFB00 && c <= 0xFB06) || c == 0x3000 || (c >= 0xFF01 && c <= 0xFFEF))
-      out += normalize(Text(1, c), true);  // fix_latin_ligatures, fix_character_width
+      out += normalize(Text(1, c), true);  // ... and fix_character_width: their compatibility forms
+    else out.push_back(c);
+  }
+  t.swap(out);
+  out.clear();
+  for (char32_t c : t) {
+    if (c == 0x02BC || (c >= 0x2018 && c <= 0x201B)) out.push_back(U'\'');  // uncurl_quotes
+    else if (c >= 0x201C && c <= 0x201F) out.push_back(U'"');
     else if ((c <= 0x08) || c == 0x0B || (c >= 0x0E && c <= 0x1F) || c == 0x7F || (c >= 0x206A && c <= 0x206F) ||
-             c == 0xFEFF || (c >= 0xFFF9 && c <= 0xFFFC) || (c >= 0xE0000 && c <= 0xE007F))
+             c == 0xFEFF || (c >= 0xFFF9 && c <= 0xFFFC))
       continue;  // remove_control_chars
     else out.push_back(c);
   }
   return normalize(out, false);
+}
+
+// ftfy repeats its fixes until the text stops changing.
+Text ftfy_like(const Text& in, const HtmlEntities& e) {
+  Text t = in;
+  for (int pass = 0; pass < 16; ++pass) {
+    Text next = ftfy_pass(t, e);
+    if (next == t) break;
+    t.swap(next);
+  }
+  return t;
 }
 
 Text strip(const Text& t) {

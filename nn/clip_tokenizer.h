@@ -5,11 +5,14 @@
 //
 // Clean-up, in the original's order:
 //   1. ftfy.fix_text. ftfy is Python-only; we apply the fixes it makes to well-formed UTF-8 text
-//      with its default settings: HTML entities unescaped once more when a line has no '<'
-//      (unescape_html="auto"), ANSI terminal escapes removed, curly quotes straightened, Latin
-//      ligatures and full-width forms replaced by their compatibility forms (NFKC of those
-//      characters only), the control characters ftfy removes removed, then NFC. Not done: ftfy's
-//      mojibake repair (text that was decoded with the wrong codec); such text tokenizes as it is.
+//      with its default settings, in its order and repeated until nothing changes: complete HTML
+//      entities (&name; &#n;) unescaped until a line containing '<' (unescape_html="auto"), ANSI
+//      terminal escapes removed, C1 controls U+0080..U+009F read as Windows-1252 (the table comes
+//      with the converter's HTML tables), Latin ligatures and full-width forms replaced by their
+//      compatibility forms (NFKC of those characters only), curly quotes straightened, the control
+//      characters ftfy removes removed, then NFC. Not done: ftfy's mojibake repair (text that was
+//      decoded with the wrong codec) and its upper-case entity names (&EACUTE;); such text
+//      tokenizes as it is.
 //   2. html.unescape twice (Python's algorithm: numeric references with the HTML5 replacements
 //      for invalid ones, named references by the longest matching name). The entity tables come
 //      from Python's html module through the converter (HtmlEntities); without them only the

@@ -8,13 +8,16 @@ Needs Debian's python3-torch, python3-h5py and python3-numpy (tools/install_deps
     convert_checkpoint.py clip ~/.cache/clip/ViT-B-32.pt --bpe bpe_simple_vocab_16e6.txt.gz --out CLIP.h5
 
 mdm: an MDM, ComMDM (pw3d_text / pw3d_prefix) or motion-control (root_horizontal, left_wrist,
-  right_foot) checkpoint, with the args.json beside it (or --args). The state-dict keys are kept as
-  they are (priormdm uses the original's names, spec sections 1.4 and 5.4); clip_model.* keys are
-  dropped (CLIP is never part of a checkpoint); every other key must be one the architecture in
+  right_foot) checkpoint, with the args.json beside it (or --args); of newer MDM's {model, model_avg}
+  saves, the EMA weights when args.json has use_ema. The state-dict keys are kept as they are
+  (priormdm uses the original's names, spec sections 1.4 and 5.4); clip_model.* keys and
+  t_pos_encoder.pe are dropped (as the original's loader does); every other key must be one the architecture in
   args.json has, and each unknown or missing key is refused by name. The config is args.json with
   the values the original hard-codes made explicit (heads 4, ff_size 1024, dropout 0.1, gelu,
-  263 features, CLIP text). ComMDM: multi_backbone_split / multi_func / multi_num_layers as stored
-  (the code's defaults 8 / in_both_out_cur / 2 where absent), predict_6dof = not no_6dof. Control
+  263 features, CLIP text; mask_frames as stored). ComMDM: multi_backbone_split / multi_func /
+  multi_num_layers / predict_6dof as stored (the code's defaults 8 / in_both_out_cur / 2 / true
+  where absent); a prefix-mode block (multi_train_mode prefix, pw3d_prefix) is recorded as trained
+  unconditionally on canon + 20 frames, as priormdm's own prefix blocks are. Control
   models keep inpainting_mask and get filter_noise true unless args.json says otherwise (they were
   fine-tuned with the noise-filtered inpainting diffusion, spec 6.2). --mean/--std (HumanML3D's
   Mean.npy and Std.npy; ComMDM uses them too, spec 5.3) are stored as the model's normalisation,
@@ -41,6 +44,14 @@ LAYER_KEYS = ["self_attn.in_proj_weight", "self_attn.in_proj_bias", "self_attn.o
               "self_attn.out_proj.bias", "linear1.weight", "linear1.bias", "linear2.weight", "linear2.bias",
               "norm1.weight", "norm1.bias", "norm2.weight", "norm2.bias"]
 PE_KEYS = ["sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"]
+# Dropped as the original's loaders drop them: CLIP (never part of a checkpoint), and the unused
+# t_pos_encoder table of earlier priorMDM code (utils/model_util.py:load_model_wo_clip ignores it).
+def dropped(key):
+    return key.startswith("clip_model.") or key == "t_pos_encoder.pe"
+
+
+HINTS = {"emb_trans_or_not.weight": "a BABEL model with trans_emb (DoubleTake on BABEL), which priormdm does not read",
+         "embed_action.action_embedding": "an action-to-motion model, which priormdm does not read"}
 SUPPORTED_DATASETS = {"humanml", "pw3d"}
 
 
@@ -48,9 +59,9 @@ class ConvertError(Exception):
     pass
 
 
-def load_torch(path):
-    """A state dict from a .pt: a TorchScript archive, a plain state dict, a module, or a dict holding
-    one under 'model' / 'state_dict'."""
+def load_torch(path, prefer_avg=False):
+    """A state dict from a .pt: a TorchScript archive, a plain state dict, a module, or newer MDM's
+    dict of {'model', 'model_avg' (EMA weights, taken with prefer_avg), 'opt', ...}."""
     if not os.path.isfile(path):
         raise ConvertError(f"{path}: no such file")
     try:
@@ -63,12 +74,17 @@ def load_torch(path):
     if isinstance(obj, torch.nn.Module):
         obj = obj.state_dict()
     if isinstance(obj, dict) and not all(torch.is_tensor(v) for v in obj.values()):
-        for k in ("model", "state_dict"):
+        order = ("model_avg", "model", "state_dict") if prefer_avg else ("model", "state_dict")
+        for k in order:
             if k in obj and isinstance(obj[k], dict):
                 obj = obj[k]
                 break
     if not isinstance(obj, dict) or not all(torch.is_tensor(v) for v in obj.values()):
-        raise ConvertError(f"{path}: expected a state dict (name -> tensor), found {type(obj).__name__}")
+        what = type(obj).__name__
+        if isinstance(obj, dict):
+            what += " with " + ", ".join(f"{k}: {type(v).__name__}" for k, v in list(obj.items())[:10])
+        raise ConvertError(f"{path}: expected a state dict (name -> tensor), or a dict holding one under 'model', "
+                           f"'model_avg' or 'state_dict'; found a {what}")
     return obj
 
 
@@ -85,12 +101,19 @@ def model_config(args, keys):
     c.update(arch=arch, latent_dim=int(c.get("latent_dim", 512)), layers=int(c.get("layers", 8)), heads=4,
              ff_size=1024, dropout=0.1, activation="gelu", njoints=263, nfeats=1, data_rep="hml_vec",
              cond_mode="text", dataset=dataset, clip_dim=512, cond_mask_prob=float(c.get("cond_mask_prob", 0.1)),
-             mask_frames=False, norm_first=False, text_encoder=None)
+             mask_frames=bool(c.get("mask_frames", False)), norm_first=False, text_encoder=None)
     if any(k.startswith("multi_person.") for k in keys) or "multi_backbone_split" in args:
         c["multi_backbone_split"] = int(c.get("multi_backbone_split", 8))
         c["multi_func"] = c.get("multi_func", "in_both_out_cur")
         c["multi_num_layers"] = int(c.get("multi_num_layers", 2))
-        c["predict_6dof"] = not c.get("no_6dof", False)
+        c["predict_6dof"] = bool(c.get("predict_6dof", True))  # argparse's dest of --no_6dof
+        if c.get("multi_train_mode", "prefix") == "prefix":
+            # Trained unconditionally (cond_mask_prob 1, spec 5.5) on canon + 20 known frames: what
+            # priormdm's own prefix blocks record, so two-person refuses text for it and completes 20 frames.
+            c["cond_mask_prob"] = 1.0
+            c["train_commdm"] = {"mode": "prefix", "prefix": 20}
+        else:
+            c["train_commdm"] = {"mode": "text"}
     if c.get("inpainting_mask"):
         c.setdefault("filter_noise", True)
     return c
@@ -123,8 +146,10 @@ def read_npy_stats(path, name):
     a = np.load(path).astype(np.float32).reshape(-1)
     if a.shape != (263,):
         raise ConvertError(f"--{name} {path}: expected 263 values (HumanML3D's features), found {a.size}")
-    if not np.all(np.isfinite(a)) or (name == "std" and np.any(a <= 0)):
-        raise ConvertError(f"--{name} {path}: values must be finite{' and positive' if name == 'std' else ''}")
+    bad = np.flatnonzero(~np.isfinite(a) | ((a <= 0) if name == "std" else False))
+    if bad.size:
+        raise ConvertError(f"--{name} {path}: values must be finite{' and positive' if name == 'std' else ''}; "
+                           f"value {bad[0]} is {a[bad[0]]}")
     return [float(x) for x in a]
 
 
@@ -149,7 +174,6 @@ def write_atomic(out, fill):
 
 
 def convert_mdm(a):
-    sd = load_torch(a.checkpoint)
     args_path = a.args or os.path.join(os.path.dirname(os.path.abspath(a.checkpoint)), "args.json")
     if not os.path.isfile(args_path):
         raise ConvertError(f"{args_path}: no such file (the args.json the checkpoint was trained with; give it with --args)")
@@ -159,8 +183,9 @@ def convert_mdm(a):
     except json.JSONDecodeError as e:
         raise ConvertError(f"{args_path}: not valid JSON ({e})")
     if not isinstance(args, dict):
-        raise ConvertError(f"{args_path}: expected a JSON object")
-    state = {k: v for k, v in sd.items() if not k.startswith("clip_model.")}
+        raise ConvertError(f"{args_path}: expected a JSON object, found {type(args).__name__}")
+    sd = load_torch(a.checkpoint, prefer_avg=bool(args.get("use_ema", False)))
+    state = {k: v for k, v in sd.items() if not dropped(k)}
     c = model_config(args, state.keys())
     want = expected_keys(c)
     unknown = [k for k in state if k not in want]
@@ -170,6 +195,7 @@ def convert_mdm(a):
                f"that {args_path} describes"]
         if unknown:
             msg.append(f"unknown keys ({len(unknown)}): " + ", ".join(unknown[:20]) + (" ..." if len(unknown) > 20 else ""))
+            msg += [f"{k}: {HINTS[k]}" for k in unknown if k in HINTS]
         if missing:
             msg.append(f"missing keys ({len(missing)}): " + ", ".join(missing[:20]) + (" ..." if len(missing) > 20 else ""))
         raise ConvertError("\n  ".join(msg))
@@ -204,7 +230,9 @@ def convert_clip(a):
     sd = load_torch(a.checkpoint)
     unknown = [k for k in sd if not CLIP_TEXT.match(k) and not CLIP_OTHER.match(k)]
     if unknown:
-        raise ConvertError(f"{a.checkpoint}: keys that are not CLIP's: " + ", ".join(unknown[:20]))
+        raise ConvertError(f"{a.checkpoint}: {len(unknown)} keys that are not CLIP's (expected token_embedding, "
+                           f"positional_embedding, transformer.resblocks.*, ln_final, text_projection, visual.*, "
+                           f"logit_scale): " + ", ".join(unknown[:20]))
     text = {k: v for k, v in sd.items() if CLIP_TEXT.match(k)}
     for k in ("token_embedding.weight", "positional_embedding", "text_projection", "ln_final.weight"):
         if k not in text:
@@ -221,9 +249,12 @@ def convert_clip(a):
         lines = fh.read().decode("utf-8").split("\n")
     n = config["vocab_size"] - 512 - 2  # simple_tokenizer: lines[1 : 49152 - 256 - 2 + 1] for CLIP
     merges = lines[1:1 + n]
-    if len(merges) < n or any(len(m.split()) != 2 for m in merges):
-        raise ConvertError(f"--bpe {a.bpe}: expected {n} merge lines of two symbols after the header "
-                           f"(for a {config['vocab_size']}-token vocabulary), found {len(merges)}")
+    if len(merges) < n:
+        raise ConvertError(f"--bpe {a.bpe}: expected {n} merge lines after the header (for a "
+                           f"{config['vocab_size']}-token vocabulary), found {len(merges)}")
+    for i, m in enumerate(merges):
+        if len(m.split()) != 2:
+            raise ConvertError(f"--bpe {a.bpe}: line {i + 2} should be two symbols separated by a space, found {m!r}")
     tables = {"html5": dict(html.entities.html5),
               "invalid_charrefs": {str(k): v for k, v in html._invalid_charrefs.items()},
               "invalid_codepoints": sorted(html._invalid_codepoints)}

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Installs what priormdm needs from Debian 12's packages, and nothing else: the build tools and the
 # libraries of the design card. Idempotent: it installs only what is missing and says what.
-#   --peers  also installs the speed and parity peers (python3-torch, python3-h5py, nodejs, npm)
+#   --peers  also installs the speed and parity peers (python3-torch, python3-h5py, python3-regex, nodejs, npm)
 #            used by bench/ and tests/parity/make_fixtures.py; the build and the tests do not need them.
 set -euo pipefail
 # chromium runs the HTML viewer's screenshot tests (headless); zlib1g-dev decodes the screenshots.
@@ -9,7 +9,7 @@ packages=(cmake g++ make git pkg-config libxsimd-dev libhdf5-dev libcli11-dev li
           nlohmann-json3-dev zlib1g-dev libicu-dev chromium)
 if [ "${1:-}" = "--peers" ]; then
   # OpenBLAS: without it Debian's torch runs its matrix products on the reference netlib BLAS.
-  packages+=(python3-torch python3-h5py python3-numpy libopenblas0-pthread nodejs npm)
+  packages+=(python3-torch python3-h5py python3-numpy python3-regex libopenblas0-pthread nodejs npm)
 fi
 missing=()
 for p in "${packages[@]}"; do

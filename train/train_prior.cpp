@@ -170,7 +170,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     c.extra["normalization"] = {{"mean", ds.mean().to_vector()}, {"std", ds.std_dev().to_vector()}};
     Generator init(opt.seed ^ 0x9E3779B97F4A7C15ull);
     model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
-    nn::attach_clip(*model, opt.clip);
+    if (clip) model->attach_clip(clip);
   }
   PM_CHECK(model->has_text_encoder() || model->config.cond_mode != "text", what, ": ", opt.resume ? opt.out : opt.init_from,
            ": ", nn::clip_missing_message());

@@ -131,6 +131,12 @@ void expect_same_checkpoint(const std::string& a, const std::string& b) {
 TEST_F(ConvertCli, ConverterReproducesTheCommittedFixturesAndRefusesBadInput) {
   if (!have_python_peers()) GTEST_SKIP() << "needs /usr/bin/python3 with torch, h5py and regex (tools/install_deps.sh --peers)";
   const std::string dir = path("fx"), src = std::string(PM_SOURCE_DIR);
+  // The fixtures' random weights come from torch's generator: another torch version may draw others.
+  ASSERT_EQ(std::system(("/usr/bin/python3 -c 'import torch; print(torch.__version__, end=\"\")' > " + path("v.txt")).c_str()), 0);
+  std::ifstream vf(path("v.txt"));
+  const std::string version((std::istreambuf_iterator<char>(vf)), std::istreambuf_iterator<char>());
+  const std::string made_with = h5::File::open(fixture("expected.h5")).get_attr<std::string>("/", "torch_version");
+  if (version != made_with) GTEST_SKIP() << "the fixtures were made with torch " << made_with << ", this is " << version;
   ASSERT_EQ(std::system(("cd " + src + " && /usr/bin/python3 tests/parity/make_converter_fixtures.py " + dir + " > " +
                          path("gen.log") + " 2>&1")
                             .c_str()),
@@ -171,6 +177,31 @@ TEST_F(ConvertCli, ConverterReproducesTheCommittedFixturesAndRefusesBadInput) {
   }
   EXPECT_NE(convert("mdm " + orig + "/mdm/model000000100.pt --args " + path("babel.json") + " --out " + path("x.h5"), out), 0);
   EXPECT_TRUE(testing::contains(out, "dataset 'babel' is not supported")) << out;
+  // A prefix-mode ComMDM (pw3d_prefix) is recorded as trained unconditionally: two-person refuses text for it.
+  std::string args;
+  {
+    std::ifstream in(orig + "/commdm/args.json");
+    args.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    const size_t at = args.find("\"text\"");
+    ASSERT_NE(at, std::string::npos) << args;
+    args.replace(at, 6, "\"prefix\"");
+    std::ofstream o(path("prefix.json"));
+    o << args;
+  }
+  ASSERT_EQ(convert("mdm " + orig + "/commdm/model000000100.pt --args " + path("prefix.json") + " --mean " + orig +
+                        "/Mean.npy --std " + orig + "/Std.npy --out " + path("prefix.h5"),
+                    out),
+            0)
+      << out;
+  const nn::Checkpoint pre = nn::load_checkpoint(path("prefix.h5"));
+  EXPECT_EQ(pre.config.at("train_commdm").at("mode"), "prefix");
+  EXPECT_EQ(pre.config.at("cond_mask_prob"), 1.0);
+  std::string cli;
+  EXPECT_NE(run("two-person --model " + path("prefix.h5") + " --text 'two people' --frames 8 --steps 2 --clip " +
+                    fixture("converted/clip.h5") + " --out " + path("t.h5"),
+                cli),
+            0);
+  EXPECT_TRUE(testing::contains(cli, "trained in prefix mode")) << cli;
   EXPECT_NE(convert("clip " + orig + "/mdm/model000000100.pt --bpe " + orig + "/bpe.txt.gz --out " + path("x.h5"), out), 0);
   EXPECT_TRUE(testing::contains(out, "keys that are not CLIP's")) << out;
   EXPECT_NE(convert("clip " + orig + "/clip.pt --bpe " + path("args3.json") + " --out " + path("x.h5"), out), 0);

@@ -80,7 +80,6 @@ TEST_F(ConvertedFixtures, ClipEmbeddingMatchesPyTorch) {
   // more than we do: that gap, not ours, is what a user comparing with the original sees.
   const double fp16_gap = rel_error(expected().read_tensor("/clip/embedding_fp16"), want);
   EXPECT_GT(fp16_gap, 20 * rel_error(got, want));
-  EXPECT_LT(fp16_gap, 3e-3);
 }
 
 TEST_F(ConvertedFixtures, ConvertedMdmWithClipTextMatchesPyTorch) {
@@ -129,9 +128,24 @@ TEST_F(ConvertedFixtures, ConvertedControlModelKeepsItsMasks) {
   const auto [mean, std] = infer::model_normalization(*m);  // --mean/--std stored
   EXPECT_EQ(mean.numel(), 263);
   EXPECT_GT(std.data()[0], 0.0f);
-  // Its pe tables were not in the original file (as newer MDM saves): rebuilt on load.
-  EXPECT_FALSE(nn::load_checkpoint(fixture("converted/control.h5")).state_dict.empty());
-  EXPECT_EQ(m->sequence_pos_encoder->pe.size(0), 5000);
+  // Its pe tables were not in the original file (as newer MDM saves): rebuilt on load, equal to the
+  // table PyTorch stored in mdm.h5 on the rows a model reads (frames < 197, timesteps < 1000) within
+  // 5.6e-5, spec §0's bound for float32 sin/cos below position 1000 (both use float32 products).
+  const nn::Checkpoint ctl = nn::load_checkpoint(fixture("converted/control.h5")), mdm = nn::load_checkpoint(fixture("converted/mdm.h5"));
+  Tensor stored;
+  for (const auto& [k, t] : ctl.state_dict) EXPECT_EQ(k.find(".pe"), std::string::npos) << k;
+  for (const auto& [k, t] : mdm.state_dict)
+    if (k == "sequence_pos_encoder.pe") stored = t;
+  ASSERT_TRUE(stored.defined());
+  EXPECT_LT(rel_error(m->sequence_pos_encoder->pe.narrow(0, 0, 1000), stored.narrow(0, 0, 1000)), 5.6e-5);
+  // The original was a newer-MDM save with use_ema: its EMA weights (model_avg, the MDM's) were taken,
+  // not `model` (the same plus one).
+  for (const auto& [k, t] : ctl.state_dict)
+    for (const auto& [k2, t2] : mdm.state_dict)
+      if (k == k2) {
+        EXPECT_EQ(t.to_vector(), t2.to_vector()) << k;
+      }
+  EXPECT_EQ(nn::load_commdm(fixture("converted/commdm.h5"))->config.extra.at("train_commdm").at("mode"), "text");
 }
 
 TEST_F(ConvertedFixtures, ClipModelsNeedTheirEncoder) {

@@ -109,6 +109,16 @@ TEST(ClipTokenizer, CleanUpMatchesPython) {
   // With a '<' on the line ftfy leaves entities alone, so two unescapes remain.
   EXPECT_EQ(nn::clip_clean_text("<&amp;amp;amp;", e), "<&amp;");
   EXPECT_EQ(nn::clip_clean_text("\x1b[31mred\x1b[0m", e), "red");  // terminal escapes removed
+  // ftfy repeats until nothing changes: ŉ -> ʼn (ligature) -> 'n (quote); &amp;#x2019; -> &#x2019; -> ’ -> '.
+  EXPECT_EQ(nn::clip_clean_text("\u0149", e), "'n");
+  EXPECT_EQ(nn::clip_clean_text("&amp;#x2019;", e), "'");
+  EXPECT_EQ(nn::clip_clean_text("a\u200b\ufeffb\x07", e), "a\u200bb");  // BOM and BEL removed; ZWSP is not ftfy's
+  EXPECT_EQ(nn::clip_clean_text("\U0001F3F4\U000E0067\U000E007F", e), "\U0001F3F4\U000E0067\U000E007F");  // flag tags kept
+  nn::HtmlEntities cp1252 = e;  // C1 controls read as Windows-1252 with the converter's table
+  cp1252.invalid_charrefs[0x85] = "\u2026";
+  cp1252.invalid_charrefs[0x81] = "\u0081";
+  EXPECT_EQ(nn::clip_clean_text("wait\u0085", cp1252), "wait\u2026");
+  EXPECT_EQ(nn::clip_clean_text("x\u0081", cp1252), "x\u0081");  // undefined in Windows-1252: kept
 }
 
 TEST(ClipTokenizer, HtmlUnescapeIsPythons) {

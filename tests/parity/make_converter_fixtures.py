@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Builds small checkpoints in the official formats, converts them with tools/convert_checkpoint.py, and
-writes what PyTorch computes with them, for tests/nn/test_clip.cpp and tests/cli/test_convert.cpp.
+writes what PyTorch computes with them, for tests/nn/test_clip.cpp and tests/cli/test_convert_cli.cpp.
 
 Run from the repository root with Debian's python3-torch, python3-h5py and python3-regex:
     /usr/bin/python3 tests/parity/make_converter_fixtures.py tests/parity/converter
@@ -15,7 +15,10 @@ original/   (not committed: rebuilt bit for bit by this script) what a user down
                                            included as a careless save would have them, both pe tables
                                            (the other two leave them out, as newer MDM saves do)
   commdm/model000000100.pt + args.json     a ComMDM on it (split 1, in_both_out_cur, 1 block layer)
-  control/model000000100.pt + args.json    the MDM as a root_horizontal,left_wrist fine-tune
+  control/model000000100.pt + args.json    the MDM as a root_horizontal,left_wrist fine-tune, saved as newer
+                                           MDM does ({model, model_avg, opt, step}, use_ema: the EMA
+                                           weights are the real ones), with earlier priorMDM's stray
+                                           t_pos_encoder.pe
   Mean.npy, Std.npy   normalisation statistics (263)
 converted/  the converter's outputs (clip.h5, mdm.h5, commdm.h5, control.h5)
 expected.h5
@@ -187,9 +190,25 @@ class ResidualAttentionBlock(torch.nn.Module):
         self.ln_2 = LayerNorm(d)
         self.register_buffer("attn_mask", mask, persistent=False)
 
-    def forward(self, x, r=lambda v: v):
-        h = r(self.ln_1(x))
-        x = r(x + r(self.attn(h, h, h, need_weights=False, attn_mask=self.attn_mask.to(x.dtype))[0]))
+    def forward(self, x):
+        h = self.ln_1(x)
+        x = x + self.attn(h, h, h, need_weights=False, attn_mask=self.attn_mask.to(x.dtype))[0]
+        return x + self.mlp(self.ln_2(x))
+
+    def forward_rounded(self, x, r):
+        """forward with every intermediate passed through r (fp16 rounding), attention written out:
+        q, k, v, the scaled scores, the softmax (computed in fp32, stored in fp16, as GPU kernels do),
+        the weighted values and each projection."""
+        S, B, W = x.shape
+        H = self.attn.num_heads
+        h = r(self.ln_1(x))  # CLIP's LayerNorm works in fp32 and returns fp16
+        q, k, v = r(torch.nn.functional.linear(h, self.attn.in_proj_weight.float(),
+                                               self.attn.in_proj_bias.float())).chunk(3, dim=-1)
+        heads = lambda t: t.reshape(S, B * H, W // H).transpose(0, 1)  # noqa: E731
+        q, k, v = r(heads(q) * (W // H) ** -0.5), heads(k), heads(v)
+        p = r(torch.softmax(r(q @ k.transpose(1, 2)) + self.attn_mask[:S, :S], dim=-1))
+        o = r(p @ v).transpose(0, 1).reshape(S, B, W)
+        x = r(x + r(self.attn.out_proj(o)))
         h = r(self.mlp.gelu(r(self.mlp.c_fc(r(self.ln_2(x))))))
         return r(x + r(self.mlp.c_proj(h)))
 
@@ -227,7 +246,7 @@ class Clip(torch.nn.Module):
         r = lambda v: v.half().float()  # noqa: E731
         x = r(self.token_embedding(text).float() + self.positional_embedding.float())
         for blk in self.transformer.resblocks:
-            x = blk(x.permute(1, 0, 2), r).permute(1, 0, 2)
+            x = blk.forward_rounded(x.permute(1, 0, 2), r).permute(1, 0, 2)
         x = r(self.ln_final(x))
         return r(x[torch.arange(x.shape[0]), text.argmax(dim=-1)] @ self.text_projection.float())
 
@@ -298,6 +317,15 @@ def main(out):
     with torch.no_grad():
         emb = clip32(ids)
         emb16 = clip32.forward_fp16_emulated(ids)
+        # The same measurement on ViT-B/32's geometry (width 512, 8 heads, 12 layers; this small
+        # vocabulary), weights rounded to fp16 as convert_weights does: the gap to expect on the real model.
+        big = Clip(tok.size, 77, 512, 8, 12, 512).eval()
+        convert_weights(big)
+        big32 = Clip(tok.size, 77, 512, 8, 12, 512).eval()
+        big32.load_state_dict({k: v.float() for k, v in big.state_dict().items()})
+        e32, e16 = big32(ids), big32.forward_fp16_emulated(ids)
+        full_gap = float((e16 - e32).abs().max() / e32.abs().max())
+        full_mean = float((e16 - e32).abs().mean() / e32.abs().mean())
 
     # MDM, ComMDM and a control fine-tune, saved as the original saves them (state dict, args.json).
     mean = np.random.randn(263).astype(np.float32) * 0.1
@@ -317,8 +345,9 @@ def main(out):
     for name, model, args in [
             ("mdm", mdm, mdm_args()),
             ("commdm", com, mdm_args(multi_backbone_split=1, multi_func="in_both_out_cur", multi_num_layers=1,
-                                     multi_train_mode="text", pretrained_path="./save/mdm/model000000100.pt")),
-            ("control", mdm, mdm_args(inpainting_mask="root_horizontal,left_wrist"))]:
+                                     multi_train_mode="text", predict_6dof=True,
+                                     pretrained_path="./save/mdm/model000000100.pt")),
+            ("control", mdm, mdm_args(inpainting_mask="root_horizontal,left_wrist", use_ema=True))]:
         d = os.path.join(orig, name)
         os.makedirs(d)
         sd = dict(model.state_dict())
@@ -326,6 +355,10 @@ def main(out):
         if name != "mdm":  # newer MDM saves drop the pe tables; priormdm rebuilds them
             for k in ("sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"):
                 del sd[k]
+        if name == "control":
+            sd["t_pos_encoder.pe"] = torch.zeros(5000, 1, 32)  # earlier priorMDM code's unused table: dropped
+            # Newer MDM's save: the EMA weights under model_avg (args use_ema), other weights under model.
+            sd = {"model": {k: v + 1 for k, v in sd.items()}, "model_avg": sd, "opt": {"lr": 1e-4}, "step": 100}
         torch.save(sd, os.path.join(d, "model000000100.pt"))
         with open(os.path.join(d, "args.json"), "w") as f:
             json.dump(args, f, indent=4)
@@ -340,6 +373,8 @@ def main(out):
         put(g, "ids", ids)
         put(g, "embedding", emb)
         put(g, "embedding_fp16", emb16)
+        g.attrs["fp16_gap_vit_b32_geometry"] = full_gap  # max |fp16 - fp32| / max |fp32|
+        g.attrs["fp16_gap_vit_b32_geometry_mean"] = full_mean  # mean |fp16 - fp32| / mean |fp32|
         texts = [CAPTIONS[0], CAPTIONS[3], CAPTIONS[6]]
         g = f.create_group("mdm")
         g.attrs["texts"] = texts
@@ -364,10 +399,9 @@ def main(out):
         put(g, "uncond", u)
         put(g, "text_embedding", text)
         put(g, "x0", x0.squeeze(2).permute(0, 2, 1))
-    if True:
-        d = (emb16 - emb).abs()
-        print(f"CLIP fp16 vs fp32 compute: max |diff| {d.max():.3g}, max |diff| / max |emb| "
-              f"{d.max() / emb.abs().max():.3g}, mean |diff| {d.mean():.3g}")
+    d = (emb16 - emb).abs()
+    print(f"CLIP fp16 vs fp32 compute, fixture model: max |diff| / max |emb| {d.max() / emb.abs().max():.3g}, "
+          f"mean |diff| / mean |emb| {d.mean() / emb.abs().mean():.3g}; ViT-B/32 geometry: {full_gap:.3g}, {full_mean:.3g}")
 
 
 if __name__ == "__main__":
