@@ -14,6 +14,7 @@
 #include "support/expect.h"
 #include "support/run_cli.h"
 #include "support/temp_dir.h"
+#include "support/tensor_error.h"
 #include "tensor/hdf5.h"
 
 namespace pm {
@@ -103,12 +104,7 @@ TEST_F(ConvertCli, DenoiseParityOfAConvertedModelWithClipText) {
                 out),
             0)
       << out;
-  const Tensor got = h5::File::open(path("out.h5")).read_tensor("/x0"), want = e.read_tensor("/mdm/x0");
-  ASSERT_EQ(got.shape(), want.shape());
-  double err = 0, ref = 0;
-  for (int64_t i = 0; i < got.numel(); ++i)
-    err = std::max(err, std::abs(double(got.data()[i]) - want.data()[i])), ref = std::max(ref, std::abs(double(want.data()[i])));
-  EXPECT_LT(err / ref, 1e-5);  // fp32 on both sides (denoise runs fp32 unless --precision is given)
+  EXPECT_LT(testing::normwise_error(h5::File::open(path("out.h5")).read_tensor("/x0"), e.read_tensor("/mdm/x0")), 1e-5);  // fp32 on both sides (denoise runs fp32 unless --precision is given)
 }
 
 bool have_python_peers() {

@@ -17,6 +17,7 @@
 #include "nn/mdm.h"
 #include "support/expect.h"
 #include "support/temp_dir.h"
+#include "support/tensor_error.h"
 #include "tensor/hdf5.h"
 #include "tensor/ops.h"
 
@@ -27,17 +28,7 @@ constexpr double kTol = 1e-5;
 
 std::string fixture(const std::string& rel) { return std::string(PM_SOURCE_DIR) + "/tests/parity/converter/" + rel; }
 
-// max |got - want| / max |want|.
-double rel_error(const Tensor& got, const Tensor& want) {
-  EXPECT_EQ(got.shape(), want.shape());
-  if (got.shape() != want.shape()) return INFINITY;
-  double err = 0, ref = 1e-30;
-  for (int64_t i = 0; i < got.numel(); ++i) {
-    err = std::max(err, std::abs(static_cast<double>(got.data()[i]) - want.data()[i]));
-    ref = std::max(ref, std::abs(static_cast<double>(want.data()[i])));
-  }
-  return err / ref;
-}
+using testing::normwise_error;
 
 class ConvertedFixtures : public testing::TempDirTest {
  protected:
@@ -72,14 +63,14 @@ TEST_F(ConvertedFixtures, ClipEmbeddingMatchesPyTorch) {
   const nn::ClipTextEncoder enc(clip, 20);
   const Tensor want = expected().read_tensor("/clip/embedding");
   const Tensor got = enc.encode(texts("/clip"));
-  EXPECT_LT(rel_error(got, want), kTol);
+  EXPECT_LT(normwise_error(got, want), kTol);
   // The full 77-token context gives the same features: nothing after EOT reaches them.
   NoGradGuard no_grad;
-  EXPECT_LT(rel_error(clip->model->forward(enc.token_ids(texts("/clip"))), want), kTol);
+  EXPECT_LT(normwise_error(clip->model->forward(enc.token_ids(texts("/clip"))), want), kTol);
   // The original's fp16 arithmetic (emulated by the generator) differs from the exact fp32 value far
   // more than we do: that gap, not ours, is what a user comparing with the original sees.
-  const double fp16_gap = rel_error(expected().read_tensor("/clip/embedding_fp16"), want);
-  EXPECT_GT(fp16_gap, 20 * rel_error(got, want));
+  const double fp16_gap = normwise_error(expected().read_tensor("/clip/embedding_fp16"), want);
+  EXPECT_GT(fp16_gap, 20 * normwise_error(got, want));
 }
 
 TEST_F(ConvertedFixtures, ConvertedMdmWithClipTextMatchesPyTorch) {
@@ -97,7 +88,7 @@ TEST_F(ConvertedFixtures, ConvertedMdmWithClipTextMatchesPyTorch) {
   testing::expect_error([&] { infer::denoise_file(fixture("converted/mdm.h5"), in, out); }, {"--clip", "convert_checkpoint.py clip"});
   infer::denoise_file(fixture("converted/mdm.h5"), in, out, fixture("converted/clip.h5"));
   const Tensor x0 = h5::File::open(out).read_tensor("/x0");
-  EXPECT_LT(rel_error(x0, expected().read_tensor("/mdm/x0")), kTol);
+  EXPECT_LT(normwise_error(x0, expected().read_tensor("/mdm/x0")), kTol);
 }
 
 TEST_F(ConvertedFixtures, ConvertedComMdmMatchesPyTorch) {
@@ -112,7 +103,7 @@ TEST_F(ConvertedFixtures, ConvertedComMdmMatchesPyTorch) {
     f.close();
   }
   infer::denoise_file(fixture("converted/commdm.h5"), in, out);
-  EXPECT_LT(rel_error(h5::File::open(out).read_tensor("/x0"), expected().read_tensor("/commdm/x0")), kTol);
+  EXPECT_LT(normwise_error(h5::File::open(out).read_tensor("/x0"), expected().read_tensor("/commdm/x0")), kTol);
   const auto m = nn::load_commdm(fixture("converted/commdm.h5"));
   EXPECT_EQ(m->com_config.split, 1);
   EXPECT_EQ(m->com_config.layers, 1);
@@ -137,7 +128,7 @@ TEST_F(ConvertedFixtures, ConvertedControlModelKeepsItsMasks) {
   for (const auto& [k, t] : mdm.state_dict)
     if (k == "sequence_pos_encoder.pe") stored = t;
   ASSERT_TRUE(stored.defined());
-  EXPECT_LT(rel_error(m->sequence_pos_encoder->pe.narrow(0, 0, 1000), stored.narrow(0, 0, 1000)), 5.6e-5);
+  EXPECT_LT(normwise_error(m->sequence_pos_encoder->pe.narrow(0, 0, 1000), stored.narrow(0, 0, 1000)), 5.6e-5);
   // The original was a newer-MDM save with use_ema: its EMA weights (model_avg, the MDM's) were taken,
   // not `model` (the same plus one).
   for (const auto& [k, t] : ctl.state_dict)

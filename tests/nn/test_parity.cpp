@@ -17,6 +17,7 @@
 #include "nn/commdm.h"
 #include "nn/layers.h"
 #include "nn/mdm.h"
+#include "support/tensor_error.h"
 #include "tensor/hdf5.h"
 #include "tensor/kernels/gemm_bf16.h"
 #include "tensor/ops.h"
@@ -32,16 +33,7 @@ const std::string& fixture_path() {
   return p;
 }
 
-double normwise_error(const Tensor& got, const Tensor& want) {
-  EXPECT_EQ(got.shape(), want.shape());
-  if (got.shape() != want.shape()) return INFINITY;
-  double err = 0.0, ref = 1e-30;
-  for (int64_t i = 0; i < got.numel(); ++i) {
-    err = std::max(err, std::abs(static_cast<double>(got.data()[i]) - want.data()[i]));
-    ref = std::max(ref, std::abs(static_cast<double>(want.data()[i])));
-  }
-  return err / ref;
-}
+using testing::normwise_error;
 
 class Case {
  public:

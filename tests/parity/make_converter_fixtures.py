@@ -98,6 +98,19 @@ def words(text):
     return ["".join(BYTE_ENC[b] for b in w.encode("utf-8")) for w in regex.findall(PAT, clean(text))]
 
 
+def merge_pair(word, pair):
+    """Every non-overlapping occurrence of `pair` in `word` (a tuple of symbols) joined, left to right."""
+    out, i = [], 0
+    while i < len(word):
+        if i + 1 < len(word) and (word[i], word[i + 1]) == pair:
+            out.append(word[i] + word[i + 1])
+            i += 2
+        else:
+            out.append(word[i])
+            i += 1
+    return tuple(out)
+
+
 def learn_merges(texts, n):
     """A tiny BPE vocabulary: the most frequent adjacent pair, n times (ties: the smallest pair)."""
     counts = collections.Counter()
@@ -116,15 +129,7 @@ def learn_merges(texts, n):
         merges.append(best)
         new = collections.Counter()
         for w, c in counts.items():
-            out, i = [], 0
-            while i < len(w):
-                if i + 1 < len(w) and (w[i], w[i + 1]) == best:
-                    out.append(w[i] + w[i + 1])
-                    i += 2
-                else:
-                    out.append(w[i])
-                    i += 1
-            new[tuple(out)] += c
+            new[merge_pair(w, best)] += c
         counts = new
     return merges
 
@@ -147,15 +152,7 @@ class Tokenizer:
             best = min(pairs, key=lambda p: self.ranks.get(p, float("inf")))
             if best not in self.ranks:
                 break
-            out, i = [], 0
-            while i < len(word):
-                if i + 1 < len(word) and (word[i], word[i + 1]) == best:
-                    out.append(word[i] + word[i + 1])
-                    i += 2
-                else:
-                    out.append(word[i])
-                    i += 1
-            word = tuple(out)
+            word = merge_pair(word, best)
         return word
 
     def tokenize(self, text, context=22, pad=77):
