@@ -35,6 +35,10 @@ void add_train(CLI::App& app) {
   prior->add_option("--grad-clip", o->grad_clip, "Clip the gradient's global norm (0: off)")->capture_default_str();
   prior->add_option("--save-every", o->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--seed", o->seed, "Seed of every random draw")->capture_default_str();
+  prior->add_option("--ema", o->ema, "Decay of an exponential moving average of the weights, which the checkpoint then "
+                                     "holds as its model (0: off; may be switched on when resuming)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.999999));
   prior->add_option("--latent-dim", o->model.latent_dim, "Transformer width")->capture_default_str();
   prior->add_option("--layers", o->model.layers, "Transformer layers")->capture_default_str();
   prior->add_option("--heads", o->model.heads, "Attention heads")->capture_default_str();
@@ -75,6 +79,9 @@ void add_train(CLI::App& app) {
   ctl->add_option("--lr", f->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--save-every", f->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--seed", f->seed, "Seed of every random draw")->capture_default_str();
+  ctl->add_option("--ema", f->ema, "Decay of an exponential moving average of the weights (0: off), as train prior's")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 0.999999));
   ctl->add_option("--keyframes", f->keyframe_prob, "Probability that a sample's control is restricted to random "
                                                    "keyframes (sparse control; 0: dense only, as the original)")
       ->capture_default_str()

@@ -77,6 +77,43 @@ void AdamW::load_state(const NamedTensors& state, int64_t step) {
   step_ = step;
 }
 
+WeightAverage::WeightAverage(FlatParameters& params, double beta) : params_(params), beta_(beta) {
+  PM_CHECK(beta > 0.0 && beta < 1.0, "weight average: the decay must be in (0, 1), got ", beta);
+  avg_ = params.values.clone();
+}
+
+void WeightAverage::update() {
+  const float w = static_cast<float>(1.0 - beta_);
+  const float* p = params_.values.data();
+  float* a = avg_.data();
+  for (const auto& e : params_.entries) {
+    if (!e.param.requires_grad()) continue;
+    const int64_t at = e.offset;
+    parallel_for(e.param.numel(), 16384, [&](int64_t lo, int64_t hi) {
+      for (int64_t i = at + lo; i < at + hi; ++i) a[i] += w * (p[i] - a[i]);
+    });
+  }
+}
+
+void WeightAverage::swap() {
+  float* p = params_.values.data();
+  float* a = avg_.data();
+  for (int64_t i = 0; i < avg_.numel(); ++i) std::swap(p[i], a[i]);
+}
+
+void WeightAverage::load_values(const NamedTensors& state, const std::string& prefix) {
+  std::map<std::string, const Tensor*> by_name;
+  for (const auto& [name, t] : state) by_name[name] = &t;
+  float* dst = params_.values.data();
+  for (const auto& e : params_.entries) {
+    auto it = by_name.find(prefix + e.name);
+    PM_CHECK(it != by_name.end(), "weight average: the checkpoint has no '", prefix, e.name, "'");
+    PM_CHECK(it->second->shape() == e.param.shape(), "weight average: '", prefix, e.name, "' has shape ",
+             it->second->shape(), ", expected ", e.param.shape());
+    std::memcpy(dst + e.offset, it->second->data(), static_cast<size_t>(e.param.numel()) * sizeof(float));
+  }
+}
+
 double clip_grad_norm(FlatParameters& params, double max_norm) {
   double sq = 0.0;
   for (const auto& e : params.entries) {

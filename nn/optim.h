@@ -37,6 +37,28 @@ class AdamW {
   int64_t step_ = 0;
 };
 
+// An exponential moving average of the trainable parameters (newer MDM's --use_ema, whose
+// checkpoints carry it as model_avg): after each optimizer step, avg ← β·avg + (1 − β)·value,
+// elementwise in float32 as torch.lerp_ computes it, avg + (1 − β)·(value − avg). It starts as a copy of
+// the values it is made with. Frozen parameters never change, so their average is their value.
+class WeightAverage {
+ public:
+  WeightAverage(FlatParameters& params, double beta);
+  void update();
+  double beta() const { return beta_; }
+  // Exchanges the parameters' values with the averages (twice restores both, bit for bit): a
+  // checkpoint of the averaged model is written between two swaps.
+  void swap();
+  // Sets the parameters' values (not the averages) from the tensors named prefix + name: a
+  // resumed run's live weights, when its checkpoint holds the averaged model.
+  void load_values(const NamedTensors& state, const std::string& prefix);
+
+ private:
+  FlatParameters& params_;
+  double beta_;
+  Tensor avg_;  // same layout as params.values
+};
+
 // Scales all trainable gradients so that their global L2 norm is at most max_norm (PyTorch's
 // clip_grad_norm_: coefficient max_norm / (norm + 1e-6), applied only when below 1). Returns the
 // norm before clipping. The norm is accumulated in double in a fixed order.

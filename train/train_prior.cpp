@@ -130,6 +130,11 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
       if (!stored.contains("keyframes")) stored["keyframes"] = 0.0;
       now["keyframes"] = opt.keyframe_prob;
     }
+    // The average may start on a resume (none stored); once started, it can't change or stop.
+    if (stored.contains("ema")) {
+      now["ema"] = opt.ema;
+      settings["ema_start"] = stored.value("ema_start", int64_t{0});
+    }
     check_resume_settings(what, opt.out, stored, now);
   } else if (finetune) {
     const nn::Checkpoint prior = nn::load_checkpoint(opt.init_from);
@@ -176,6 +181,12 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
            ": ", nn::clip_missing_message());
   PM_CHECK(model->config.input_feats() == ds.mean().numel(), what, ": the model has ", model->config.input_feats(),
            " features, the corpus ", ds.mean().numel());
+  PM_CHECK(opt.ema >= 0 && opt.ema < 1, what, ": --ema is a decay in [0, 1) (0: off), got ", opt.ema);
+  const bool resumed_average = opt.resume && model->config.extra.value("train", nlohmann::json::object()).contains("ema");
+  if (opt.ema > 0) {
+    settings["ema"] = opt.ema;
+    if (!settings.contains("ema_start")) settings["ema_start"] = step;
+  }
   model->config.extra["train"] = settings;
   model->config.extra["train"]["data"] = opt.data;
   // The process the model was made with (a fine-tune keeps its prior's).
@@ -186,6 +197,11 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   ao.weight_decay = opt.weight_decay;
   nn::AdamW adam(flat, ao);
   if (opt.resume) adam.load_state(resumed.optimizer, step);
+  // A resumed averaged run loaded the average as the model: it becomes the average's start, and
+  // the live weights come from the optimizer group.
+  std::unique_ptr<nn::WeightAverage> average;
+  if (opt.ema > 0) average = std::make_unique<nn::WeightAverage>(flat, opt.ema);
+  if (average && resumed_average) average->load_values(resumed.optimizer, "live.");
   Generator dropout_rng(0);
   model->set_generator(&dropout_rng);
   model->train();
@@ -194,7 +210,13 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   write_log(log_path, log_rows, false);
   std::vector<std::pair<int64_t, double>> pending;
   auto save = [&](int64_t at) {
-    nn::save_mdm(opt.out, *model, adam.state(), at);
+    nn::NamedTensors optimizer = adam.state();
+    if (average) {
+      for (const auto& e : flat.entries) optimizer.emplace_back("live." + e.name, e.param.clone());
+      average->swap();  // the file's model is the average
+    }
+    nn::save_mdm(opt.out, *model, optimizer, at);
+    if (average) average->swap();
     write_log(log_path, pending, true);
     pending.clear();
   };
@@ -217,6 +239,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     loss.backward();
     if (opt.grad_clip > 0) nn::clip_grad_norm(flat, opt.grad_clip);
     adam.step();
+    if (average) average->update();
     ++step;
     result = {step, loss.item()};
     finish_step(what, step, result.loss, opt.steps, opt.save_every, pending, opt.progress, save);

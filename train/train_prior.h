@@ -45,6 +45,11 @@ struct PriorTrainOptions {
   double lr = 1e-4, weight_decay = 0.0, grad_clip = 0.0;  // grad_clip 0: off (the original clips nothing)
   int64_t save_every = 500;
   uint64_t seed = 0;
+  // Exponential moving average of the weights (newer MDM's --use_ema), 0: off. With it the
+  // checkpoint's state dict is the averaged model (what sampling, packing and fine-tuning read)
+  // and the live weights travel in the optimizer group as "live.<name>". A resumed run may switch
+  // it on (the average starts from that step's weights, recorded as ema_start), not change or drop it.
+  double ema = 0.0;
   ProgressFn progress;
 };
 

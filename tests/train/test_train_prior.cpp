@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <unistd.h>
 
 #include "support/expect.h"
@@ -77,6 +78,72 @@ TEST_F(TrainPrior, ResumeIsExact) {
   };
   EXPECT_EQ(rows(straight.out).size(), 21u);
   EXPECT_EQ(rows(straight.out), rows(half.out));
+}
+
+// --ema: switched on when resuming step 5, the checkpoint's model is the running average of the
+// live weights of steps 5..10 (which are the plain run's, bit for bit: the average does not touch
+// training), and a run averaged from step 5 and resumed again continues exactly.
+TEST_F(TrainPrior, WeightAverageHoldsTheAverageAndResumesExactly) {
+  const double beta = 0.8;
+  train::PriorTrainOptions plain = options("plain.h5", 5);
+  train::train_prior(plain);
+  plain.resume = true;
+  std::vector<std::map<std::string, std::vector<float>>> live;  // steps 5..10
+  auto weights = [](const nn::Checkpoint& ck) {
+    std::map<std::string, std::vector<float>> w;
+    for (const auto& [k, t] : ck.state_dict) w[k] = t.to_vector();
+    return w;
+  };
+  live.push_back(weights(nn::load_checkpoint(plain.out)));
+  for (int64_t k = 6; k <= 10; ++k) {
+    plain.steps = k;
+    train::train_prior(plain);
+    live.push_back(weights(nn::load_checkpoint(plain.out)));
+  }
+  train::PriorTrainOptions averaged = options("avg.h5", 5);
+  train::train_prior(averaged);
+  averaged.resume = true, averaged.steps = 10, averaged.ema = beta;
+  train::train_prior(averaged);
+  const nn::Checkpoint ck = nn::load_checkpoint(averaged.out);
+  EXPECT_EQ(ck.config["train"]["ema"], beta);
+  EXPECT_EQ(ck.config["train"]["ema_start"], 5);
+  std::map<std::string, std::vector<float>> live_10;
+  for (const auto& [k, t] : ck.optimizer)
+    if (k.rfind("live.", 0) == 0) live_10[k.substr(5)] = t.to_vector();
+  ASSERT_FALSE(live_10.empty());
+  int64_t compared = 0;
+  for (const auto& [name, t] : ck.state_dict) {
+    if (!live_10.count(name)) continue;  // buffers (the pe tables) are not averaged
+    EXPECT_EQ(live_10[name], live.back()[name]) << name;
+    std::vector<float> expect = live[0][name];
+    for (size_t s = 1; s < live.size(); ++s)
+      for (size_t i = 0; i < expect.size(); ++i) expect[i] += static_cast<float>(1 - beta) * (live[s][name][i] - expect[i]);
+    // Five float32 updates: a few ulps of the weights' size (|w| < 2 here).
+    const std::vector<float> got = t.to_vector();
+    for (size_t i = 0; i < got.size(); ++i) ASSERT_NEAR(got[i], expect[i], 1e-6) << name << "[" << i << "]";
+    // And the average is not the live weights (five steps at lr 1e-3 move them).
+    EXPECT_NE(got, live.back()[name]) << name;
+    ++compared;
+  }
+  EXPECT_EQ(compared, static_cast<int64_t>(live_10.size()));
+  // Once averaged, a resume must keep the decay.
+  train::PriorTrainOptions dropped = averaged;
+  dropped.steps = 12, dropped.ema = 0;
+  testing::expect_error([&] { train::train_prior(dropped); }, {"cannot resume", "--ema: the run used 0.8"});
+  // 5 plain + 10 averaged straight equals 5 plain + 5 averaged + 5 averaged resumed.
+  averaged.steps = 15;
+  train::train_prior(averaged);
+  train::PriorTrainOptions straight = options("avg_straight.h5", 5);
+  train::train_prior(straight);
+  straight.resume = true, straight.steps = 15, straight.ema = beta;
+  train::train_prior(straight);
+  const nn::Checkpoint a = nn::load_checkpoint(averaged.out), b = nn::load_checkpoint(straight.out);
+  ASSERT_EQ(a.state_dict.size(), b.state_dict.size());
+  for (size_t i = 0; i < a.state_dict.size(); ++i)
+    EXPECT_EQ(a.state_dict[i].second.to_vector(), b.state_dict[i].second.to_vector()) << a.state_dict[i].first;
+  ASSERT_EQ(a.optimizer.size(), b.optimizer.size());
+  for (size_t i = 0; i < a.optimizer.size(); ++i)
+    EXPECT_EQ(a.optimizer[i].second.to_vector(), b.optimizer[i].second.to_vector()) << a.optimizer[i].first;
 }
 
 TEST_F(TrainPrior, CheckpointHoldsConfigVocabularyAndOptimizer) {
