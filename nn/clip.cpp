@@ -70,7 +70,7 @@ ClipResidualBlock::ClipResidualBlock(int64_t width, int64_t heads, Generator& in
 
 Tensor ClipResidualBlock::forward(const Tensor& x) const {
   Tensor h = add(x, attn->forward(ln_1->forward(x), Tensor(), Tensor(), /*causal=*/true));
-  return add(h, mlp->c_proj->forward(quick_gelu(mlp->c_fc->forward(ln_2->forward(h)))));
+  return add(h, mlp->c_proj->forward(linear_activate(*mlp->c_fc, Activation::quick_gelu, ln_2->forward(h))));
 }
 
 ClipTextModel::ClipTextModel(const ClipTextConfig& c, Generator& init) : config(c) {

@@ -62,6 +62,13 @@ Tensor activate(Activation a, const Tensor& x) {
   return x;
 }
 
+Tensor linear_activate(const Linear& l, Activation a, const Tensor& x) {
+  const LinearActivation la = a == Activation::gelu         ? LinearActivation::gelu
+                              : a == Activation::quick_gelu ? LinearActivation::quick_gelu
+                                                            : LinearActivation::relu;
+  return linear(x, l.weight, l.bias, la);
+}
+
 MultiheadAttention::MultiheadAttention(int64_t d, int64_t heads, float dropout, Generator& init)
     : d(d), heads(heads), dropout(dropout) {
   PM_CHECK(heads > 0 && d % heads == 0, "MultiheadAttention: width ", d, " is not divisible by ", heads, " heads");
@@ -113,7 +120,7 @@ Tensor TransformerEncoderLayer::forward(const Tensor& x, const Tensor& attn_mask
                                         bool causal) const {
   auto sa = [&](const Tensor& h) { return dropout1->forward(self_attn->forward(h, attn_mask, key_padding_mask, causal)); };
   auto ff = [&](const Tensor& h) {
-    return dropout2->forward(linear2->forward(dropout->forward(activate(opt.activation, linear1->forward(h)))));
+    return dropout2->forward(linear2->forward(dropout->forward(linear_activate(*linear1, opt.activation, h))));
   };
   if (opt.norm_first) {
     Tensor h = add(x, sa(norm1->forward(x)));

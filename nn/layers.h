@@ -45,6 +45,8 @@ class Embedding : public Module {
 enum class Activation { gelu, quick_gelu, relu };
 Activation parse_activation(const std::string& name);  // "gelu", "quick_gelu", "relu"
 Tensor activate(Activation a, const Tensor& x);
+// activate(a, linear.forward(x)), fused into the GEMM's epilogue where it can be (ops/matmul.h).
+Tensor linear_activate(const Linear& linear, Activation a, const Tensor& x);
 
 // Self-attention with PyTorch's packed layout: in_proj_weight (3D, D) rows q, k, v; in_proj_bias
 // (3D); out_proj (D, D). Attention dropout on the probabilities in training mode.

@@ -1,6 +1,7 @@
 // The fast single-precision GEMM: packed panels, cache blocking and an xsimd register-tile
 // micro-kernel, parallel over output tiles with OpenMP. See gemm.h for the contract.
-// Not here: the naive oracle (gemm_ref.cpp), bias or activation epilogues (ops/matmul.cpp).
+// Not here: the naive oracle (gemm_ref.cpp). The bias and activation epilogue runs per finished
+// tile (GemmEpilogue, gemm.h).
 //
 // Dimension letters in this file: M rows of C, N columns of C, K the reduction. MR×NR is the
 // register tile, KC the K block, MC×NC the cache block of C that one packed A block and one
@@ -76,6 +77,9 @@ struct Problem {
   int64_t ldc;
   // op(B) already packed (PackedWeight): panel q's K block at k0 is packed_b + q·K·NR + k0·NR.
   const float* packed_b = nullptr;
+  // Applied to each tile after its last K block; C's column 0 is column col0 of the whole product.
+  const GemmEpilogue* ep = nullptr;
+  int64_t col0 = 0;
 };
 
 // The blocking of one GEMM. It depends on the shape alone (never on threads), and the K blocks in
@@ -356,8 +360,9 @@ void run_gemm(const Problem& p, const Blocking& bk, float* bbuf, float* abuf) {
           const float* bq = p.packed_b ? p.packed_b + (jc / kNR + q) * p.K * kNR + k0 * kNR : bbuf + k0 * ncp + q * kl * kNR;
           for (int64_t r = 0; r < mp; ++r) {
             const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
-            tile(kl, abuf + r * kl * kMR, bq, p.alpha, beta, p.C + (ic + r * kMR) * p.ldc + jc + q * kNR, p.ldc, rows,
-                 cols);
+            float* c = p.C + (ic + r * kMR) * p.ldc + jc + q * kNR;
+            tile(kl, abuf + r * kl * kMR, bq, p.alpha, beta, c, p.ldc, rows, cols);
+            if (p.ep && pb == bk.nkb - 1) apply_epilogue(*p.ep, c, p.ldc, p.col0 + jc + q * kNR, rows, cols);
           }
         }
       }
@@ -372,6 +377,7 @@ Problem sub_problem(const Problem& p, int64_t i0, int64_t m, int64_t j0, int64_t
   s.A = p.trans_a ? p.A + i0 : p.A + i0 * p.lda;
   if (p.B) s.B = p.trans_b ? p.B + j0 * p.ldb : p.B + j0;
   s.C = p.C + i0 * p.ldc + j0;
+  s.col0 = p.col0 + j0;
   if (p.packed_b) s.packed_b = p.packed_b + j0 / kNR * p.K * kNR;  // j0 is on a panel boundary
   return s;
 }
@@ -451,12 +457,22 @@ PackedWeight::PackedWeight(const float* W, int64_t N, int64_t K, int64_t ldw) : 
                    data_.get() + q * K * kNR + k0 * kNR);
 }
 
-void sgemm_packed(int64_t M, const float* A, int64_t lda, const PackedWeight& W, float beta, float* C, int64_t ldc) {
+void apply_epilogue(const GemmEpilogue& ep, float* c, int64_t ldc, int64_t col0, int64_t rows, int64_t cols) {
+  for (int64_t i = 0; i < rows; ++i) {
+    float* ci = c + i * ldc;
+    if (ep.bias) simd::map2(ci, ep.bias + col0, ci, cols, [](simd::fvec a, simd::fvec b) { return a + b; });
+    if (ep.activate) unary(ep.act, ci, ci, cols);
+  }
+}
+
+void sgemm_packed(int64_t M, const float* A, int64_t lda, const PackedWeight& W, float beta, float* C, int64_t ldc,
+                  const GemmEpilogue* ep) {
   const int64_t N = W.N(), K = W.K();
   check_args("sgemm_packed", false, true, M, N, K, lda, K, ldc);
   if (M == 0) return;
   Problem p{false, true, M, N, K, 1.0f, A, lda, nullptr, K, beta, C, ldc};
   p.packed_b = W.data();
+  if (ep && (ep->bias || ep->activate)) p.ep = ep;
   run_batch(1, p, 0, 0, 0);
 }
 

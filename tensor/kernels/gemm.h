@@ -5,13 +5,27 @@
 // sgemm is the packed, blocked kernel with an xsimd register-tile micro-kernel, parallel over output
 // blocks with OpenMP. No reduction over K is split across threads, so the bits of C do not depend on
 // the thread count. sgemm_ref is the naive triple loop that tests compare against.
-// Not here: bias or activation epilogues (ops/matmul.cpp applies those).
+// The pre-packed product (sgemm_packed, inference) can also apply a linear layer's bias and
+// activation to each finished tile while it is in L1 (GemmEpilogue).
 #pragma once
 
 #include <cstdint>
 #include <memory>
 
+#include "tensor/kernels/elementwise.h"
+
 namespace pm::kernels {
+
+// What a linear layer applies to its product: + bias[j] on every row, then the activation. Fused,
+// each finished tile of C gets these while it is still in L1, as the same operations in the same
+// order as the separate passes (add_bias, then unary over the rows), so the bits are theirs.
+struct GemmEpilogue {
+  const float* bias = nullptr;  // (N), or none
+  bool activate = false;
+  Unary act = Unary::gelu;
+};
+// `ep` on rows × cols of C at c (row stride ldc), whose first column is column col0 of the product.
+void apply_epilogue(const GemmEpilogue& ep, float* c, int64_t ldc, int64_t col0, int64_t rows, int64_t cols);
 
 void sgemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
            int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
@@ -25,7 +39,8 @@ void sgemm_batched(int64_t batch, bool trans_a, bool trans_b, int64_t M, int64_t
 // A weight W (N×K, row stride ldw ≥ K, the linear-layer layout) packed once into sgemm's B
 // micro-panels, so that products with it skip the per-call packing (inference: the samplers pack
 // each weight once per run). sgemm_packed(M, A, lda, W, beta, C, ldc) computes C = A·Wᵀ + beta·C
-// with exactly the bits of sgemm(false, true, M, N, K, 1, A, lda, W, ldw, beta, C, ldc).
+// with exactly the bits of sgemm(false, true, M, N, K, 1, A, lda, W, ldw, beta, C, ldc), then
+// applies `ep` (if given) with the bits of apply_epilogue on the whole of C afterwards.
 class PackedWeight {
  public:
   PackedWeight(const float* W, int64_t N, int64_t K, int64_t ldw);
@@ -37,7 +52,8 @@ class PackedWeight {
   int64_t n_, k_;
   std::unique_ptr<float[], void (*)(void*)> data_;
 };
-void sgemm_packed(int64_t M, const float* A, int64_t lda, const PackedWeight& W, float beta, float* C, int64_t ldc);
+void sgemm_packed(int64_t M, const float* A, int64_t lda, const PackedWeight& W, float beta, float* C, int64_t ldc,
+                  const GemmEpilogue* ep = nullptr);
 
 // Reference: the naive triple loop, accumulating in double. The oracle for tests.
 void sgemm_ref(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,

@@ -163,7 +163,8 @@ PackedBf16::PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw) : n_(N
 int64_t PackedBf16::bytes() const { return ceil_div(n_, kPanel) * ceil_div(k_, 2) * 2 * kPanel * 2; }
 
 void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc,
-               const float* bias) {
+               const GemmEpilogue* ep) {
+  const float* bias = ep ? ep->bias : nullptr;
   const int64_t N = W.N(), K = W.K();
   PM_CHECK(bf16_supported(), "gemm_bf16: this CPU has no AVX512-BF16; use the fp32 path");
   PM_CHECK(M >= 0 && lda >= K && ldc >= N, "gemm_bf16: expected M >= 0, lda >= ", K, ", ldc >= ", N, "; got M=", M,
@@ -188,12 +189,18 @@ void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, floa
     for (int64_t h = 0; h < panel_groups; ++h) {
       const int64_t r_end = std::min(mp, (g + 1) * (kRowGroup / kMR)), q_end = std::min(np, (h + 1) * kPanelGroup);
       for (int64_t q = h * kPanelGroup; q < q_end; ++q)
-        for (int64_t r = g * (kRowGroup / kMR); r < r_end; ++r)
-          tile(k2, a + r * kMR * k2, k2, W.data() + q * k2 * 2 * kPanel, beta, bias ? bias + q * kPanel : nullptr,
-               C + r * kMR * ldc + q * kPanel, ldc, std::min<int64_t>(kMR, M - r * kMR), std::min(kPanel, N - q * kPanel));
+        for (int64_t r = g * (kRowGroup / kMR); r < r_end; ++r) {
+          float* c = C + r * kMR * ldc + q * kPanel;
+          const int64_t rows = std::min<int64_t>(kMR, M - r * kMR), cols = std::min(kPanel, N - q * kPanel);
+          tile(k2, a + r * kMR * k2, k2, W.data() + q * k2 * 2 * kPanel, beta, bias ? bias + q * kPanel : nullptr, c,
+               ldc, rows, cols);
+          // The bias went in with the store; the activation follows on the stored tile.
+          if (ep && ep->activate)
+            for (int64_t i = 0; i < rows; ++i) unary(ep->act, c + i * ldc, c + i * ldc, cols);
+        }
     }
 #else
-  (void)A, (void)beta, (void)C, (void)bias;
+  (void)A, (void)beta, (void)C, (void)bias, (void)ep;
 #endif
 }
 

@@ -12,6 +12,8 @@
 #include <cstdint>
 #include <memory>
 
+#include "tensor/kernels/gemm.h"
+
 namespace pm::kernels {
 
 // The CPU can run the bf16 kernel (AVX512F + AVX512BW + AVX512-BF16, asked of cpuid at run time).
@@ -32,11 +34,11 @@ class PackedBf16 {
   std::unique_ptr<uint16_t[], void (*)(void*)> data_;
 };
 
-// C (M×N, ldc ≥ N) = A (M×K, lda ≥ K) · Wᵀ + beta·C (beta == 0: C is not read), then + bias (N)
-// on every row if given (added after the sum, in the epilogue: a fused bias pass). Requires
-// bf16_supported(); throws otherwise.
+// C (M×N, ldc ≥ N) = A (M×K, lda ≥ K) · Wᵀ + beta·C (beta == 0: C is not read), then the
+// epilogue if given (gemm.h: + bias after the sum, then the activation, per tile with the bits of
+// the separate passes). Requires bf16_supported(); throws otherwise.
 void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc,
-               const float* bias = nullptr);
+               const GemmEpilogue* ep = nullptr);
 
 // Scalar reference: A and W rounded to bf16 the same way, products summed in double. For tests.
 void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* W, int64_t ldw,

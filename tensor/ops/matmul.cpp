@@ -1,6 +1,6 @@
 // linear and matmul on the GEMM kernel (kernels/gemm.h), each with its hand-written backward, and
 // the two small kernels around linear's GEMMs (bias add, bias gradient) beside their references.
-// Not here: the GEMM itself, activation epilogues, attention (ops/attention.cpp).
+// Not here: the GEMM itself and its epilogue (kernels/gemm.h), attention (ops/attention.cpp).
 //
 // Dims: N rows (every leading dim of linear's input flattened), I in features, O out features;
 // for matmul, op(a) is (M, K), op(b) is (K, N), batch is the product of the leading dims.
@@ -15,6 +15,7 @@
 #include "tensor/check.h"
 #include "tensor/kernels/gemm.h"
 #include "tensor/kernels/gemm_bf16.h"
+#include "tensor/ops/elementwise.h"
 #include "tensor/parallel.h"
 #include "tensor/simd.h"
 
@@ -172,7 +173,10 @@ PrecisionScope::~PrecisionScope() {
 // ---------------------------------------------------------------------------------------------
 // linear: y (N, O) = x (N, I) · wᵀ + b, with w (O, I).
 
-Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
+namespace {
+// linear; with act, also the activation where it can run in the epilogue (pre-packed weights, no
+// autograd), saying so in *fused.
+Tensor linear_impl(const Tensor& x, const Tensor& w, const Tensor& b, const kernels::Unary* act, bool* fused) {
   PM_CHECK(w.ndim() == 2, "linear: expected a weight of shape (out, in), got shape ", w.shape());
   const int64_t O = w.size(0), I = w.size(1);
   PM_CHECK(x.ndim() >= 1 && x.size(-1) == I, "linear: expected an input of shape (..., ", I, ") for weight ",
@@ -187,13 +191,14 @@ Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
   Tensor y = Tensor::empty(y_shape);  // (N, O)
   const bool rec = needs_record({&x, &w, &b});
   const PrecisionScope::Cache::Entry* packed = rec || N == 0 ? nullptr : packed_weight(w);
+  if (fused) *fused = act && packed;
+  kernels::GemmEpilogue ep{b.defined() ? b.data() : nullptr, act && packed, act ? *act : kernels::Unary::gelu};
   if (packed && packed->bf16) {
-    kernels::gemm_bf16(N, x.data(), I, *packed->bf16, 0.0f, y.data(), O, b.defined() ? b.data() : nullptr);
+    kernels::gemm_bf16(N, x.data(), I, *packed->bf16, 0.0f, y.data(), O, &ep);
+  } else if (packed) {
+    kernels::sgemm_packed(N, x.data(), I, *packed->fp32, 0.0f, y.data(), O, &ep);
   } else {
-    if (packed)
-      kernels::sgemm_packed(N, x.data(), I, *packed->fp32, 0.0f, y.data(), O);
-    else
-      gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
+    gemm(false, true, N, O, I, x.data(), I, w.data(), I, 0.0f, y.data(), O);
     if (b.defined()) kernels::add_bias(y.data(), b.data(), N, O);
   }
 
@@ -218,6 +223,19 @@ Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) {
     }
   });
   return y;
+}
+}  // namespace
+
+Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) { return linear_impl(x, w, b, nullptr, nullptr); }
+
+Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b, LinearActivation act) {
+  const kernels::Unary op = act == LinearActivation::gelu         ? kernels::Unary::gelu
+                            : act == LinearActivation::quick_gelu ? kernels::Unary::quick_gelu
+                                                                  : kernels::Unary::relu;
+  bool fused = false;
+  const Tensor y = linear_impl(x, w, b, &op, &fused);
+  if (fused) return y;
+  return act == LinearActivation::gelu ? gelu(y) : act == LinearActivation::quick_gelu ? quick_gelu(y) : relu(y);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -46,6 +46,11 @@ class PrecisionScope {
 
 // x (..., in) · wᵀ + b with PyTorch's weight layout w (out, in), b (out) or undefined.
 Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b = Tensor());
+// activation(linear(x, w, b)). Without autograd on pre-packed weights (inside a PrecisionScope)
+// the bias and the activation run in the GEMM's epilogue, per tile while it is in L1, with the
+// bits of the two ops; otherwise it is the two ops.
+enum class LinearActivation { gelu, quick_gelu, relu };
+Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b, LinearActivation act);
 // Batched op(a) · op(b): a (..., M, K) (or (..., K, M) with trans_a), b (..., K, N) (or (..., N, K)
 // with trans_b). Batch dims must be equal, or b may be 2-D and is then shared by every batch.
 Tensor matmul(const Tensor& a, const Tensor& b, bool trans_a = false, bool trans_b = false);

@@ -248,6 +248,41 @@ TEST_F(GemmTest, PackedWeightGivesSgemmsBits) {
   EXPECT_THROW(PackedWeight(nullptr, 0, 3, 3), Error);
 }
 
+// The fused epilogue (+ bias, then an activation) gives the bits of sgemm_packed followed by the
+// separate passes (add_bias, unary) over C, on every edge (C's padding untouched), with K in one
+// or several blocks, and with 1 or 2 threads.
+TEST_F(GemmTest, FusedEpilogueGivesTheSeparatePassesBits) {
+  for (const Case& t : {Case{false, true, 394, 1024, 512}, Case{false, true, 13, 33, 257},
+                        Case{false, true, 197, 263, 512, 3, 0, 5, 1.0f, 0.0f}, Case{false, true, 2053, 777, 600},
+                        Case{false, true, 25, 48, 1025, 0, 0, 3, 1.0f, -0.5f}}) {
+    const Operands in = make_operands(t, 31);
+    std::vector<float> bias(static_cast<size_t>(t.N));
+    Generator g(5);
+    g.normal(bias.data(), t.N);
+    const PackedWeight w(in.b.data(), t.N, t.K, t.ldb());
+    std::vector<float> plain = in.c;
+    sgemm_packed(t.M, in.a.data(), t.lda(), w, t.beta, plain.data(), t.ldc());
+    for (const GemmEpilogue ep : {GemmEpilogue{bias.data(), false}, GemmEpilogue{nullptr, true, Unary::gelu},
+                                  GemmEpilogue{bias.data(), true, Unary::gelu}, GemmEpilogue{bias.data(), true, Unary::relu},
+                                  GemmEpilogue{bias.data(), true, Unary::quick_gelu}}) {
+      std::vector<float> want = plain;
+      for (int64_t i = 0; i < t.M; ++i) {
+        float* row = want.data() + i * t.ldc();
+        if (ep.bias)
+          for (int64_t j = 0; j < t.N; ++j) row[j] += bias[static_cast<size_t>(j)];
+        if (ep.activate) unary(ep.act, row, row, t.N);
+      }
+      for (int threads : {1, 2}) {
+        set_num_threads(threads);
+        std::vector<float> got = in.c;
+        sgemm_packed(t.M, in.a.data(), t.lda(), w, t.beta, got.data(), t.ldc(), &ep);
+        EXPECT_TRUE(same_bits(got, want)) << t.name() << " threads " << threads << " bias " << (ep.bias != nullptr)
+                                          << " activation " << (ep.activate ? unary_name(ep.act) : "none");
+      }
+    }
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Batched.
 

@@ -58,7 +58,8 @@ TEST(GemmBf16, MatchesTheReferenceOnEveryEdge) {
     // Every other shape with a fused bias (the linear layers' epilogue).
     const std::vector<float> bias = randn(s.N, 10);
     const float* b = s.M % 2 ? bias.data() : nullptr;
-    gemm_bf16(s.M, A.data(), lda, pw, s.beta, got.data(), ldc, b);
+    const GemmEpilogue ep{b};
+    gemm_bf16(s.M, A.data(), lda, pw, s.beta, got.data(), ldc, &ep);
     gemm_bf16_ref(s.M, s.N, s.K, A.data(), lda, W.data(), s.K, s.beta, want.data(), ldc, b);
     for (int64_t i = 0; i < s.M; ++i) {
       double scale = 0;  // Σ|a·w| over the row's products, the size of the accumulated rounding
@@ -90,6 +91,33 @@ TEST(GemmBf16, SameBitsWithOneOrTwoThreads) {
   gemm_bf16(M, A.data(), K, pw, 0.0f, two.data(), N);
   set_num_threads(saved);
   EXPECT_EQ(one, two);
+}
+
+// The activation epilogue gives the bits of the bias-fused product followed by unary over C (the
+// separate pass), on edge shapes, with 1 or 2 threads.
+TEST(GemmBf16, ActivationEpilogueGivesTheSeparatePassBits) {
+  if (!bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  const int saved = num_threads();
+  for (const Shape3 s : {Shape3{394, 1024, 512, 0, 0}, Shape3{13, 33, 3, 2, 0}, Shape3{197, 70, 65, 5, 0.5f}}) {
+    const int64_t lda = s.K + s.pad, ldc = s.N + s.pad;
+    const std::vector<float> A = randn(s.M * lda, 7), W = randn(s.N * s.K, 8), C0 = randn(s.M * ldc, 9),
+                             bias = randn(s.N, 11);
+    const PackedBf16 pw(W.data(), s.N, s.K, s.K);
+    for (const Unary act : {Unary::gelu, Unary::quick_gelu, Unary::relu}) {
+      std::vector<float> want = C0;
+      const GemmEpilogue with_bias{bias.data()};
+      gemm_bf16(s.M, A.data(), lda, pw, s.beta, want.data(), ldc, &with_bias);
+      for (int64_t i = 0; i < s.M; ++i) unary(act, want.data() + i * ldc, want.data() + i * ldc, s.N);
+      const GemmEpilogue ep{bias.data(), true, act};
+      for (int threads : {1, 2}) {
+        set_num_threads(threads);
+        std::vector<float> got = C0;
+        gemm_bf16(s.M, A.data(), lda, pw, s.beta, got.data(), ldc, &ep);
+        EXPECT_EQ(got, want) << "M=" << s.M << " N=" << s.N << " " << unary_name(act) << " threads " << threads;
+      }
+    }
+  }
+  set_num_threads(saved);
 }
 
 TEST(GemmBf16, ErrorAgainstFp32IsThatOfBf16Operands) {

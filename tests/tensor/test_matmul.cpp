@@ -13,6 +13,8 @@
 #include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/autograd.h"
+#include "tensor/kernels/gemm_bf16.h"
+#include "tensor/ops/elementwise.h"
 #include "tensor/ops/matmul.h"
 #include "tensor/parallel.h"
 
@@ -204,6 +206,47 @@ TEST(Linear, BiasGradientIsTheColumnSum) {
   Tensor b = Tensor::zeros(Shape{3}).set_requires_grad(true);
   linear(x, w, b).backward(Tensor::arange(12).reshape(Shape{4, 3}));
   EXPECT_EQ(b.grad().to_vector(), (std::vector<float>{0 + 3 + 6 + 9, 1 + 4 + 7 + 10, 2 + 5 + 8 + 11}));
+}
+
+// linear with an activation: inside a PrecisionScope (pre-packed weights) and without autograd the
+// activation runs in the GEMM's epilogue, with the bits of the two ops in the same scope; outside
+// a scope, and with autograd, it is the two ops (gradients checked like any composition).
+TEST(Linear, FusedActivationGivesTheTwoOpsBits) {
+  const Tensor x = rand_input(Shape{3, 67, 129}, 50, false), w = rand_input(Shape{263, 129}, 51, false),
+               b = rand_input(Shape{263}, 52, false);
+  const std::vector<std::pair<LinearActivation, Tensor (*)(const Tensor&)>> acts = {
+      {LinearActivation::gelu, gelu}, {LinearActivation::quick_gelu, quick_gelu}, {LinearActivation::relu, relu}};
+  std::vector<Precision> precisions = {Precision::kFp32};
+  if (kernels::bf16_supported()) precisions.push_back(Precision::kBf16);
+  for (const auto& [act, op] : acts) {
+    EXPECT_EQ(linear(x, w, b, act).to_vector(), op(linear(x, w, b)).to_vector()) << "no scope";
+    for (const Precision p : precisions) {
+      const PrecisionScope scope(p);
+      EXPECT_EQ(linear(x, w, b, act).to_vector(), op(linear(x, w, b)).to_vector()) << precision_name(p);
+      EXPECT_EQ(linear(x, w, Tensor(), act).to_vector(), op(linear(x, w)).to_vector()) << precision_name(p) << ", no bias";
+    }
+  }
+  // bf16 really ran in the bf16 scope (else the comparison above says nothing about its epilogue).
+  if (kernels::bf16_supported()) {
+    const Tensor fp32 = linear(x, w, b, LinearActivation::gelu);
+    const PrecisionScope scope(Precision::kBf16);
+    EXPECT_NE(linear(x, w, b, LinearActivation::gelu).to_vector(), fp32.to_vector());
+  }
+}
+
+TEST(Linear, GradcheckWithActivation) {
+  Tensor x = rand_input(Shape{3, 5, 17}, 53), w = rand_input(Shape{33, 17}, 54), b = rand_input(Shape{33}, 55);
+  for (const LinearActivation act : {LinearActivation::gelu, LinearActivation::quick_gelu, LinearActivation::relu})
+    EXPECT_TRUE(gradcheck([act](const std::vector<Tensor>& in) { return linear(in[0], in[1], in[2], act); }, {x, w, b}));
+  // Inside a scope autograd still takes the two ops (a scope's packs assume fixed weights, so a
+  // gradcheck, which perturbs them, can't run there): the gradients are the two ops' bits.
+  const PrecisionScope scope;
+  auto grads = [&](bool fused) {
+    x.zero_grad(), w.zero_grad(), b.zero_grad();
+    (fused ? linear(x, w, b, LinearActivation::gelu) : gelu(linear(x, w, b))).backward(Tensor::ones(Shape{3, 5, 33}));
+    return std::vector<std::vector<float>>{x.grad().to_vector(), w.grad().to_vector(), b.grad().to_vector()};
+  };
+  EXPECT_EQ(grads(true), grads(false));
 }
 
 TEST(Linear, Errors) {
