@@ -63,10 +63,12 @@ Tensor activate(Activation a, const Tensor& x) {
 }
 
 Tensor linear_activate(const Linear& l, Activation a, const Tensor& x) {
-  const LinearActivation la = a == Activation::gelu         ? LinearActivation::gelu
-                              : a == Activation::quick_gelu ? LinearActivation::quick_gelu
-                                                            : LinearActivation::relu;
-  return linear(x, l.weight, l.bias, la);
+  switch (a) {
+    case Activation::gelu: return linear(x, l.weight, l.bias, LinearActivation::gelu);
+    case Activation::quick_gelu: return linear(x, l.weight, l.bias, LinearActivation::quick_gelu);
+    case Activation::relu: return linear(x, l.weight, l.bias, LinearActivation::relu);
+  }
+  throw Error("linear_activate: unknown activation");
 }
 
 MultiheadAttention::MultiheadAttention(int64_t d, int64_t heads, float dropout, Generator& init)

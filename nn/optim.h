@@ -39,7 +39,7 @@ class AdamW {
 
 // An exponential moving average of the trainable parameters (newer MDM's --use_ema, whose
 // checkpoints carry it as model_avg): after each optimizer step, avg ← β·avg + (1 − β)·value,
-// elementwise in float32 as torch.lerp_ computes it, avg + (1 − β)·(value − avg). It starts as a copy of
+// elementwise in float32 as avg + (1 − β)·(value − avg). It starts as a copy of
 // the values it is made with. Frozen parameters never change, so their average is their value.
 class WeightAverage {
  public:

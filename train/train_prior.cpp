@@ -211,12 +211,15 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   std::vector<std::pair<int64_t, double>> pending;
   auto save = [&](int64_t at) {
     nn::NamedTensors optimizer = adam.state();
-    if (average) {
+    if (average)
       for (const auto& e : flat.entries) optimizer.emplace_back("live." + e.name, e.param.clone());
-      average->swap();  // the file's model is the average
-    }
+    // The file's model is the average: swapped in for the write, and back even if it throws.
+    struct Swapped {
+      nn::WeightAverage* a;
+      explicit Swapped(nn::WeightAverage* a) : a(a) { if (a) a->swap(); }
+      ~Swapped() { if (a) a->swap(); }
+    } swapped(average.get());
     nn::save_mdm(opt.out, *model, optimizer, at);
-    if (average) average->swap();
     write_log(log_path, pending, true);
     pending.clear();
   };

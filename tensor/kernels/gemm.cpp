@@ -1,7 +1,7 @@
 // The fast single-precision GEMM: packed panels, cache blocking and an xsimd register-tile
 // micro-kernel, parallel over output tiles with OpenMP. See gemm.h for the contract.
-// Not here: the naive oracle (gemm_ref.cpp). The bias and activation epilogue runs per finished
-// tile (GemmEpilogue, gemm.h).
+// Not here: the naive oracle (gemm_ref.cpp). The pre-packed product (sgemm_packed) can also run a
+// bias and activation epilogue on each finished tile (GemmEpilogue, gemm.h).
 //
 // Dimension letters in this file: M rows of C, N columns of C, K the reduction. MR×NR is the
 // register tile, KC the K block, MC×NC the cache block of C that one packed A block and one

@@ -229,13 +229,16 @@ Tensor linear_impl(const Tensor& x, const Tensor& w, const Tensor& b, const kern
 Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b) { return linear_impl(x, w, b, nullptr, nullptr); }
 
 Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b, LinearActivation act) {
-  const kernels::Unary op = act == LinearActivation::gelu         ? kernels::Unary::gelu
-                            : act == LinearActivation::quick_gelu ? kernels::Unary::quick_gelu
-                                                                  : kernels::Unary::relu;
+  kernels::Unary op = kernels::Unary::gelu;
+  Tensor (*separate)(const Tensor&) = gelu;
+  switch (act) {
+    case LinearActivation::gelu: break;
+    case LinearActivation::quick_gelu: op = kernels::Unary::quick_gelu, separate = quick_gelu; break;
+    case LinearActivation::relu: op = kernels::Unary::relu, separate = relu; break;
+  }
   bool fused = false;
   const Tensor y = linear_impl(x, w, b, &op, &fused);
-  if (fused) return y;
-  return act == LinearActivation::gelu ? gelu(y) : act == LinearActivation::quick_gelu ? quick_gelu(y) : relu(y);
+  return fused ? y : separate(y);
 }
 
 // ---------------------------------------------------------------------------------------------

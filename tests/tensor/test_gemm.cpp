@@ -254,7 +254,8 @@ TEST_F(GemmTest, PackedWeightGivesSgemmsBits) {
 TEST_F(GemmTest, FusedEpilogueGivesTheSeparatePassesBits) {
   for (const Case& t : {Case{false, true, 394, 1024, 512}, Case{false, true, 13, 33, 257},
                         Case{false, true, 197, 263, 512, 3, 0, 5, 1.0f, 0.0f}, Case{false, true, 2053, 777, 600},
-                        Case{false, true, 25, 48, 1025, 0, 0, 3, 1.0f, -0.5f}}) {
+                        Case{false, true, 25, 48, 1025, 0, 0, 3, 1.0f, -0.5f},
+                        Case{false, true, 30, 700, 2048}}) {  // N in several column chunks (jc > 0)
     const Operands in = make_operands(t, 31);
     std::vector<float> bias(static_cast<size_t>(t.N));
     Generator g(5);
