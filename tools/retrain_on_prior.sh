@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Retrains everything that is bound to the built-in prior after a new one is shipped: the five
+# joint-control fine-tunes and the two ComMDM blocks (their files name the prior's weight
+# fingerprint, and tests/cli/test_control_cli.cpp and loading refuse a mismatch). Each run
+# checkpoints every 100 steps and is resumed where a checkpoint exists, so the script can be
+# stopped at any point and run again to continue. Packs the results into --models (data/models/).
+#
+#   bash tools/retrain_on_prior.sh [--prior data/models/prior.h5] [--corpus /tmp/corpus]
+#        [--two /tmp/two] [--work /tmp/retrain] [--control-steps 1200] [--commdm-steps 2000]
+#        [--only control|commdm] [--models data/models]
+#
+# The settings are those the shipped models were made with (README: 'Joint control and
+# DiffusionBlending on the built-in prior' and 'ComMDM on the built-in prior').
+set -euo pipefail
+cd "$(dirname "$0")/.."
+prior=data/models/prior.h5 corpus=/tmp/corpus two=/tmp/two work=/tmp/retrain
+control_steps=1200 commdm_steps=2000 only="" models=data/models
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --prior) prior=$2; shift 2 ;;
+    --corpus) corpus=$2; shift 2 ;;
+    --two) two=$2; shift 2 ;;
+    --work) work=$2; shift 2 ;;
+    --control-steps) control_steps=$2; shift 2 ;;
+    --commdm-steps) commdm_steps=$2; shift 2 ;;
+    --only) only=$2; shift 2 ;;
+    --models) models=$2; shift 2 ;;
+    *) echo "retrain_on_prior.sh: unknown argument '$1' (see the header of $0)" >&2; exit 2 ;;
+  esac
+done
+bin=build/priormdm
+[ -x "$bin" ] || { echo "retrain_on_prior.sh: $bin is missing; build first (bash tools/build.sh)" >&2; exit 2; }
+[ -f "$prior" ] || { echo "retrain_on_prior.sh: no prior at $prior" >&2; exit 2; }
+[ -d "$corpus" ] || "$bin" dataset synth --out "$corpus"
+[ -d "$two" ] || "$bin" dataset synth --two-person --out "$two"
+mkdir -p "$work" "$models"
+
+# resume_flag CKPT: --resume when the run has a checkpoint to continue from.
+resume_flag() { [ -f "$1" ] && echo --resume || true; }
+
+if [ -z "$only" ] || [ "$only" = control ]; then
+  for mask in root_horizontal left_wrist right_wrist left_foot right_foot; do
+    out="$work/control_$mask.h5"
+    "$bin" train control --prior "$prior" --mask "$mask" --data "$corpus" --out "$out" --steps "$control_steps" \
+      --batch 32 --lr 1e-4 --save-every 100 --seed 0 $(resume_flag "$out")
+    "$bin" pack --drop-pe --sampling-steps 100 "$out" "$models/control_$mask.h5"
+  done
+fi
+if [ -z "$only" ] || [ "$only" = commdm ]; then
+  for mode in prefix text; do
+    out="$work/commdm_$mode.h5"
+    "$bin" train commdm --prior "$prior" --data "$two" --mode "$mode" --out "$out" --steps "$commdm_steps" --batch 32 \
+      --lr 2e-4 --save-every 100 $(resume_flag "$out")
+    "$bin" pack "$out" "$models/commdm_$mode.h5" --prior-file "$prior"
+  done
+fi
+echo "retrained on $prior; packed into $models/ (now rerun eval control and eval commdm)"
