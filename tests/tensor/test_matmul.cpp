@@ -219,7 +219,6 @@ TEST(Linear, FusedActivationGivesTheTwoOpsBits) {
   std::vector<Precision> precisions = {Precision::kFp32};
   if (kernels::bf16_supported()) precisions.push_back(Precision::kBf16);
   for (const auto& [act, op] : acts) {
-    EXPECT_EQ(linear(x, w, b, act).to_vector(), op(linear(x, w, b)).to_vector()) << "no scope";
     for (const Precision p : precisions) {
       const PrecisionScope scope(p);
       EXPECT_EQ(linear(x, w, b, act).to_vector(), op(linear(x, w, b)).to_vector()) << precision_name(p);
