@@ -28,6 +28,11 @@ void add_train(CLI::App& app) {
       ->check(CLI::ExistingDirectory);
   prior->add_option("--out", o->out, "Checkpoint to write (.h5); the loss log goes beside it")->required();
   prior->add_flag("--resume", o->resume, "Continue from --out (weights, optimizer state and step)");
+  prior->add_option("--continue-from", o->continue_from, "Continue a prior that holds no optimizer state (a packed one, "
+                                                         "e.g. data/models/prior.h5) as a fresh run into --out: its "
+                                                         "weights, config and step, the optimizer starting anew")
+      ->check(CLI::ExistingFile)
+      ->excludes("--resume");
   prior->add_option("--steps", o->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--batch", o->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);

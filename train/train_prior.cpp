@@ -94,6 +94,10 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, what, ": batch, steps and save_every must be positive");
   PM_CHECK(!opt.out.empty(), what, ": an output checkpoint path is required");
   PM_CHECK(opt.masks.empty() || finetune, what, ": inpainting masks are for fine-tuning a prior (train control --prior)");
+  const bool continuing = !opt.continue_from.empty();
+  PM_CHECK(!continuing || (!finetune && !opt.resume), what,
+           ": --continue-from starts a fresh run from a prior; it does not combine with ",
+           finetune ? "fine-tuning (--prior)" : "--resume (which continues --out itself)");
   for (const auto& name : opt.masks) data::mask_feature_indices(name);  // throws, listing the valid names
   PM_CHECK(opt.keyframe_prob >= 0 && opt.keyframe_prob <= 1, what, ": --keyframes is a probability in [0, 1], got ",
            opt.keyframe_prob);
@@ -135,6 +139,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
       now["ema"] = opt.ema;
       settings["ema_start"] = stored.value("ema_start", int64_t{0});
     }
+    if (stored.contains("continued_from")) settings["continued_from"] = stored["continued_from"];
     check_resume_settings(what, opt.out, stored, now);
   } else if (finetune) {
     const nn::Checkpoint prior = nn::load_checkpoint(opt.init_from);
@@ -151,6 +156,24 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
                                {"train", extra.value("train", nlohmann::json())}};
     extra["inpainting_mask"] = opt.masks;
     extra["filter_noise"] = true;
+  } else if (continuing) {
+    const nn::Checkpoint prior = nn::load_checkpoint(opt.continue_from);
+    PM_CHECK(prior.config.value("inpainting_mask", nlohmann::json::array()).empty(), what, ": ", opt.continue_from,
+             " is a joint-control fine-tune (masks ", prior.config["inpainting_mask"].dump(),
+             "); --continue-from takes a prior (resume a fine-tune with train control --resume)");
+    model = nn::mdm_from_checkpoint(prior, opt.continue_from);
+    nn::attach_clip(*model, opt.clip);
+    PM_CHECK(model->config.extra.contains("normalization"), what, ": ", opt.continue_from,
+             " carries no normalisation (a converted prior): fine-tune it with train control, or train a fresh prior");
+    step = prior.step;
+    PM_CHECK(step < opt.steps, what, ": ", opt.continue_from, " is already at step ", step, "; --steps (the total) is ",
+             opt.steps);
+    const nlohmann::json before = model->config.extra.value("train", nlohmann::json::object());
+    // The run's settings are this run's; what it grew from is kept beside them.
+    settings["continued_from"] = {{"path", opt.continue_from},
+                                  {"step", prior.step},
+                                  {"fingerprint", nn::prior_fingerprint(prior.state_dict)},
+                                  {"train", before}};
   } else {
     nn::MdmConfig c = opt.model;
     std::shared_ptr<const nn::Clip> clip;
@@ -196,7 +219,11 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   ao.lr = opt.lr;
   ao.weight_decay = opt.weight_decay;
   nn::AdamW adam(flat, ao);
-  if (opt.resume) adam.load_state(resumed.optimizer, step);
+  // AdamW counts its own steps (bias correction): a continued run's began at the file it grew from.
+  if (opt.resume)
+    adam.load_state(resumed.optimizer, step - (settings.contains("continued_from")
+                                                   ? settings["continued_from"]["step"].get<int64_t>()
+                                                   : int64_t{0}));
   // A resumed averaged run loaded the average as the model: it becomes the average's start, and
   // the live weights come from the optimizer group.
   std::unique_ptr<nn::WeightAverage> average;

@@ -26,6 +26,12 @@ struct PriorTrainOptions {
   // normalisation and diffusion process; `model` and `diffusion` are then ignored. The optimizer
   // starts fresh and the step counter at 0, so `steps` counts fine-tuning steps.
   std::string init_from;
+  // Continuing a prior (`train prior --continue-from`, a fresh run): start from a prior checkpoint
+  // that holds no optimizer state (a packed, shipped prior) with its weights, config, text encoder,
+  // normalisation, diffusion process and step; AdamW's moments start at zero and `steps` stays the
+  // total, so step k's draws are the ones an unbroken run would have made at k. Not a fine-tune:
+  // no mask, no noise filtering; recorded as "continued_from" (path, step, fingerprint).
+  std::string continue_from;
   // The CLIP file (nn/clip.h) for models whose text encoder is CLIP: a converted prior to fine-tune
   // or resume, or a fresh prior trained on CLIP text embeddings instead of the built-in encoder.
   std::string clip;

@@ -8,6 +8,9 @@
 #include <map>
 #include <unistd.h>
 
+#include "nn/checkpoint.h"
+#include "nn/commdm.h"
+#include "nn/mdm.h"
 #include "support/expect.h"
 #include "support/temp_dir.h"
 #include "support/tiny_corpus.h"
@@ -144,6 +147,72 @@ TEST_F(TrainPrior, WeightAverageHoldsTheAverageAndResumesExactly) {
   ASSERT_EQ(a.optimizer.size(), b.optimizer.size());
   for (size_t i = 0; i < a.optimizer.size(); ++i)
     EXPECT_EQ(a.optimizer[i].second.to_vector(), b.optimizer[i].second.to_vector()) << a.optimizer[i].first;
+}
+
+// --continue-from: a packed prior (no optimizer state) continues as a fresh run. Its step counter
+// goes on from the file's, so step 6's loss, taken before any update from weights that are the
+// file's, is the unbroken run's bit for bit; the record names where it came from, and the
+// continued run itself resumes exactly.
+TEST_F(TrainPrior, ContinueFromAPackedPrior) {
+  train::PriorTrainOptions base = options("base.h5", 5);
+  train::train_prior(base);
+  nn::Checkpoint packed = nn::load_checkpoint(base.out);
+  const std::string fingerprint = nn::prior_fingerprint(packed.state_dict);
+  packed.optimizer.clear();
+  nn::save_checkpoint(path("packed.h5"), packed);
+  train::PriorTrainOptions unbroken = base;
+  unbroken.resume = true, unbroken.steps = 10;
+  train::train_prior(unbroken);
+
+  train::PriorTrainOptions cont = options("cont.h5", 8);
+  cont.continue_from = path("packed.h5");
+  cont.model.latent_dim = 64;  // ignored: the file's config is used
+  train::train_prior(cont);
+  auto rows = [](const std::string& p) {
+    std::ifstream f(p + ".loss.csv");
+    std::vector<std::string> r;
+    for (std::string line; std::getline(f, line);) r.push_back(line);
+    return r;
+  };
+  const std::vector<std::string> log = rows(cont.out), full = rows(unbroken.out);
+  ASSERT_EQ(log.size(), 4u);  // header + steps 6, 7, 8
+  ASSERT_EQ(full.size(), 11u);
+  EXPECT_EQ(log[1].substr(0, 2), "6,");
+  EXPECT_EQ(log[1], full[6]);  // step 6: the same weights and the same draws
+  EXPECT_NE(log[3], full[8]);  // by step 8 the fresh moments have moved it elsewhere
+  nn::Checkpoint ck;
+  auto m = nn::load_mdm(cont.out, &ck);
+  EXPECT_EQ(ck.step, 8);
+  EXPECT_EQ(m->config.latent_dim, 32);
+  EXPECT_FALSE(ck.optimizer.empty());
+  const nlohmann::json& from = ck.config["train"]["continued_from"];
+  EXPECT_EQ(from["path"], cont.continue_from);
+  EXPECT_EQ(from["step"], 5);
+  EXPECT_EQ(from["fingerprint"], fingerprint);
+  EXPECT_EQ(from["train"]["lr"], base.lr);
+  EXPECT_FALSE(ck.config.contains("inpainting_mask"));
+  EXPECT_FALSE(ck.config.contains("finetuned_from"));
+
+  // 5 → 8 → resumed 10 equals 5 → 10 continued straight, and keeps the record.
+  train::PriorTrainOptions resumed = options("cont.h5", 10);
+  resumed.resume = true;
+  train::train_prior(resumed);
+  train::PriorTrainOptions straight = options("cont_straight.h5", 10);
+  straight.continue_from = path("packed.h5");
+  train::train_prior(straight);
+  const nn::Checkpoint a = nn::load_checkpoint(resumed.out), b = nn::load_checkpoint(straight.out);
+  EXPECT_EQ(a.config["train"]["continued_from"], from);
+  ASSERT_EQ(a.state_dict.size(), b.state_dict.size());
+  for (size_t i = 0; i < a.state_dict.size(); ++i)
+    EXPECT_EQ(a.state_dict[i].second.to_vector(), b.state_dict[i].second.to_vector()) << a.state_dict[i].first;
+  EXPECT_EQ(rows(resumed.out), rows(straight.out));
+
+  train::PriorTrainOptions done = options("done.h5", 5);
+  done.continue_from = path("packed.h5");
+  testing::expect_error([&] { train::train_prior(done); }, {"already at step 5", "--steps (the total) is 5"});
+  train::PriorTrainOptions both = cont;
+  both.resume = true;
+  testing::expect_error([&] { train::train_prior(both); }, {"--continue-from", "does not combine with --resume"});
 }
 
 TEST_F(TrainPrior, CheckpointHoldsConfigVocabularyAndOptimizer) {
