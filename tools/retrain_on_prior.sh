@@ -7,7 +7,11 @@
 #
 #   bash tools/retrain_on_prior.sh [--prior data/models/prior.h5] [--corpus /tmp/corpus]
 #        [--two /tmp/two] [--work /tmp/retrain] [--control-steps 1200] [--commdm-steps 2000]
-#        [--only control|commdm] [--models data/models]
+#        [--only control|commdm] [--masks root_horizontal,left_wrist,...] [--modes prefix,text]
+#        [--models data/models]
+#
+# --masks and --modes pick some of the seven (a later sitting can pass the ones still to do: a
+# packed model that is already in --models is not checked, only overwritten).
 #
 # The settings are those the shipped models were made with (README: 'Joint control and
 # DiffusionBlending on the built-in prior' and 'ComMDM on the built-in prior').
@@ -15,6 +19,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 prior=data/models/prior.h5 corpus=/tmp/corpus two=/tmp/two work=/tmp/retrain
 control_steps=1200 commdm_steps=2000 only="" models=data/models
+masks=root_horizontal,left_wrist,right_wrist,left_foot,right_foot modes=prefix,text
 while [ $# -gt 0 ]; do
   case "$1" in
     --prior) prior=$2; shift 2 ;;
@@ -25,6 +30,8 @@ while [ $# -gt 0 ]; do
     --commdm-steps) commdm_steps=$2; shift 2 ;;
     --only) only=$2; shift 2 ;;
     --models) models=$2; shift 2 ;;
+    --masks) masks=$2; shift 2 ;;
+    --modes) modes=$2; shift 2 ;;
     *) echo "retrain_on_prior.sh: unknown argument '$1' (see the header of $0)" >&2; exit 2 ;;
   esac
 done
@@ -39,7 +46,7 @@ mkdir -p "$work" "$models"
 resume_flag() { [ -f "$1" ] && echo --resume || true; }
 
 if [ -z "$only" ] || [ "$only" = control ]; then
-  for mask in root_horizontal left_wrist right_wrist left_foot right_foot; do
+  for mask in ${masks//,/ }; do
     out="$work/control_$mask.h5"
     "$bin" train control --prior "$prior" --mask "$mask" --data "$corpus" --out "$out" --steps "$control_steps" \
       --batch 32 --lr 1e-4 --save-every 100 --seed 0 $(resume_flag "$out")
@@ -47,7 +54,7 @@ if [ -z "$only" ] || [ "$only" = control ]; then
   done
 fi
 if [ -z "$only" ] || [ "$only" = commdm ]; then
-  for mode in prefix text; do
+  for mode in ${modes//,/ }; do
     out="$work/commdm_$mode.h5"
     "$bin" train commdm --prior "$prior" --data "$two" --mode "$mode" --out "$out" --steps "$commdm_steps" --batch 32 \
       --lr 2e-4 --save-every 100 $(resume_flag "$out")

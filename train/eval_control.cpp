@@ -173,6 +173,8 @@ ControlEvalResult evaluate_control(const nn::Mdm& prior, const std::vector<Contr
                                     std::max<int64_t>(opt.motions / 2, 1), opt.seed + 1);
       row.scores.accuracy = s.accuracy;
       row.scores.foot_skating = s.foot_skating;
+      row.scores.fid = s.fid;
+      row.scores.diversity = s.diversity;
       row.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       r.rows.push_back(row);
       if (opt.progress) opt.progress(++done, total, j.method + " " + join(j.masks, "+") + " " + density_name(d));
@@ -211,6 +213,8 @@ nlohmann::json ControlEvalResult::to_json() const {
                       {"joint_err", r.scores.joint_err},
                       {"foot_skating", r.scores.foot_skating},
                       {"accuracy", r.scores.accuracy},
+                      {"fid", r.scores.fid},
+                      {"diversity", r.scores.diversity},
                       {"seconds", r.seconds}});
   return {{"motions", motions},
           {"steps", steps},
@@ -225,11 +229,12 @@ std::string ControlEvalResult::table() const {
   std::snprintf(line, sizeof line, "eval control: %lld test motions, %lld sampling steps; errors in metres (pelvis in xz "
                 "under root_horizontal)\n", static_cast<long long>(motions), static_cast<long long>(steps));
   t += line;
-  t += "method               masks                         density  traj50  traj20   loc50  avg err  skating  accuracy\n";
+  t += "method               masks                         density  traj50  traj20   loc50  avg err  skating  accuracy     FID  diversity\n";
   for (const auto& r : rows) {
-    std::snprintf(line, sizeof line, "%-20s %-29s %-7s  %6.3f  %6.3f  %6.3f  %7.4f  %7.4f  %7.1f %%\n", r.method.c_str(),
+    std::snprintf(line, sizeof line, "%-20s %-29s %-7s  %6.3f  %6.3f  %6.3f  %7.4f  %7.4f  %7.1f %%  %6.2f  %9.2f\n", r.method.c_str(),
                   join(r.masks, "+").c_str(), density_name(r.density).c_str(), r.scores.traj_err_50, r.scores.traj_err_20,
-                  r.scores.loc_err_50, r.scores.avg_err, r.scores.foot_skating, 100 * r.scores.accuracy);
+                  r.scores.loc_err_50, r.scores.avg_err, r.scores.foot_skating, 100 * r.scores.accuracy,
+                  r.scores.fid, r.scores.diversity);
     t += line;
   }
   return t + gates_table(gates);

@@ -12,6 +12,7 @@
 //   avg err            mean error (m); per joint as well
 //   foot skating       the mean foot_skating_ratio of the generated motions
 //   accuracy           the evaluator's accuracy for the caption's action family
+//   FID, diversity     the evaluator's, against the embeddings of the test motions the controls come from
 // Gates: each fine-tune beats plain inpainting on its joint's average error (the mean over the
 // densities), and each blend controls each of its joints within 1.5× of that joint's single
 // model (mean over the densities).
@@ -44,6 +45,7 @@ struct ControlEvalOptions {
 
 struct ControlScores {
   double traj_err_50 = 0, traj_err_20 = 0, loc_err_50 = 0, avg_err = 0, foot_skating = 0, accuracy = 0;
+  double fid = 0, diversity = 0;  // against the test reference set, as OmniControl's table reports them
   std::map<std::string, double> joint_err;  // avg err per controlled joint
 };
 

@@ -231,6 +231,9 @@ TEST(EvalControl, RowsGatesAndExactDenseRoot) {
     EXPECT_TRUE(std::isfinite(row.scores.avg_err)) << row.method;
     EXPECT_GE(row.scores.traj_err_50, row.scores.loc_err_50 > 0 ? 1e-9 : 0.0);
     EXPECT_LE(row.scores.traj_err_50, row.scores.traj_err_20);
+    // FID and diversity against the test motions themselves (OmniControl's table): scored, not dropped.
+    EXPECT_TRUE(std::isfinite(row.scores.fid) && row.scores.fid > 0) << row.method << ": FID " << row.scores.fid;
+    EXPECT_GT(row.scores.diversity, 0) << row.method;
     if (row.density == 0 && row.masks == std::vector<std::string>{"root_horizontal"}) {
       EXPECT_LT(row.scores.avg_err, 1e-4) << row.method << ": dense root velocities give the path exactly (xz)";
     }
@@ -242,6 +245,7 @@ TEST(EvalControl, RowsGatesAndExactDenseRoot) {
   EXPECT_EQ(r.gates[3].name, "blend_root_horizontal+left_wrist_left_wrist");
   EXPECT_NE(r.table().find("finetuned+guidance"), std::string::npos);
   EXPECT_EQ(r.to_json()["rows"].size(), 14u);
+  EXPECT_EQ(r.to_json()["rows"][0]["fid"], r.rows[0].scores.fid);
   using testing::expect_error;
   expect_error([&] { train::evaluate_control(*prior, {{"prior", prior.get()}}, {}, ev, o); }, {"not fine-tuned for control"});
   expect_error([&] { train::evaluate_control(*prior, {{"root", root.get()}}, {{0}}, ev, o); }, {"at least two models"});
