@@ -30,7 +30,8 @@ void add_train(CLI::App& app) {
   prior->add_flag("--resume", o->resume, "Continue from --out (weights, optimizer state and step)");
   prior->add_option("--continue-from", o->continue_from, "Continue a prior that holds no optimizer state (a packed one, "
                                                          "e.g. data/models/prior.h5) as a fresh run into --out: its "
-                                                         "weights, config and step, the optimizer starting anew")
+                                                         "weights, config and step, the optimizer starting anew (an "
+                                                         "averaged checkpoint continues from its average)")
       ->check(CLI::ExistingFile)
       ->excludes("--resume");
   prior->add_option("--steps", o->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);

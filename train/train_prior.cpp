@@ -98,6 +98,9 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   PM_CHECK(!continuing || (!finetune && !opt.resume), what,
            ": --continue-from starts a fresh run from a prior; it does not combine with ",
            finetune ? "fine-tuning (--prior)" : "--resume (which continues --out itself)");
+  PM_CHECK(!continuing || !std::filesystem::exists(opt.out) || !std::filesystem::exists(opt.continue_from) ||
+               !std::filesystem::equivalent(opt.continue_from, opt.out),
+           what, ": --out ", opt.out, " is the --continue-from file itself; write the continued run to another file");
   for (const auto& name : opt.masks) data::mask_feature_indices(name);  // throws, listing the valid names
   PM_CHECK(opt.keyframe_prob >= 0 && opt.keyframe_prob <= 1, what, ": --keyframes is a probability in [0, 1], got ",
            opt.keyframe_prob);
@@ -159,12 +162,14 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   } else if (continuing) {
     const nn::Checkpoint prior = nn::load_checkpoint(opt.continue_from);
     PM_CHECK(prior.config.value("inpainting_mask", nlohmann::json::array()).empty(), what, ": ", opt.continue_from,
-             " is a joint-control fine-tune (masks ", prior.config["inpainting_mask"].dump(),
+             " is a joint-control fine-tune (masks ", prior.config.at("inpainting_mask").dump(),
              "); --continue-from takes a prior (resume a fine-tune with train control --resume)");
     model = nn::mdm_from_checkpoint(prior, opt.continue_from);
     nn::attach_clip(*model, opt.clip);
     PM_CHECK(model->config.extra.contains("normalization"), what, ": ", opt.continue_from,
              " carries no normalisation (a converted prior): fine-tune it with train control, or train a fresh prior");
+    PM_CHECK(prior.step >= 0, what, ": ", opt.continue_from, " records no training step; --continue-from needs the "
+             "step it stopped at (a checkpoint written by train prior or pack)");
     step = prior.step;
     PM_CHECK(step < opt.steps, what, ": ", opt.continue_from, " is already at step ", step, "; --steps (the total) is ",
              opt.steps);
@@ -200,7 +205,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     model = std::make_unique<nn::Mdm>(nn::MdmConfig::from_json(c.to_json()), init);
     if (clip) model->attach_clip(clip);
   }
-  PM_CHECK(model->has_text_encoder() || model->config.cond_mode != "text", what, ": ", opt.resume ? opt.out : opt.init_from,
+  PM_CHECK(model->has_text_encoder() || model->config.cond_mode != "text", what, ": ", opt.resume ? opt.out : continuing ? opt.continue_from : opt.init_from,
            ": ", nn::clip_missing_message());
   PM_CHECK(model->config.input_feats() == ds.mean().numel(), what, ": the model has ", model->config.input_feats(),
            " features, the corpus ", ds.mean().numel());
@@ -251,7 +256,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     pending.clear();
   };
   TrainResult result{step, NAN};
-  if (opt.progress) opt.progress(step, opt.steps, step ? "resumed" : "");
+  if (opt.progress) opt.progress(step, opt.steps, opt.resume ? "resumed" : continuing ? "continued" : "");
   // The next batch is assembled on another thread while this step runs.
   std::future<StepBatch> next;
   if (step < opt.steps) next = std::async(std::launch::async, make_batch, std::cref(ds), std::cref(opt), step, diffusion.num_steps());

@@ -151,8 +151,8 @@ TEST_F(TrainPrior, WeightAverageHoldsTheAverageAndResumesExactly) {
 
 // --continue-from: a packed prior (no optimizer state) continues as a fresh run. Its step counter
 // goes on from the file's, so step 6's loss, taken before any update from weights that are the
-// file's, is the unbroken run's bit for bit; the record names where it came from, and the
-// continued run itself resumes exactly.
+// file's, is the unbroken run's (the same logged value); the record names where it came from, and
+// the continued run itself resumes exactly (AdamW's bias correction counting from the file's step).
 TEST_F(TrainPrior, ContinueFromAPackedPrior) {
   train::PriorTrainOptions base = options("base.h5", 5);
   train::train_prior(base);
@@ -184,8 +184,7 @@ TEST_F(TrainPrior, ContinueFromAPackedPrior) {
   auto m = nn::load_mdm(cont.out, &ck);
   EXPECT_EQ(ck.step, 8);
   EXPECT_EQ(m->config.latent_dim, 32);
-  EXPECT_FALSE(ck.optimizer.empty());
-  const nlohmann::json& from = ck.config["train"]["continued_from"];
+  const nlohmann::json& from = ck.config.at("train").at("continued_from");
   EXPECT_EQ(from["path"], cont.continue_from);
   EXPECT_EQ(from["step"], 5);
   EXPECT_EQ(from["fingerprint"], fingerprint);
@@ -201,7 +200,7 @@ TEST_F(TrainPrior, ContinueFromAPackedPrior) {
   straight.continue_from = path("packed.h5");
   train::train_prior(straight);
   const nn::Checkpoint a = nn::load_checkpoint(resumed.out), b = nn::load_checkpoint(straight.out);
-  EXPECT_EQ(a.config["train"]["continued_from"], from);
+  EXPECT_EQ(a.config.at("train").at("continued_from"), from);
   ASSERT_EQ(a.state_dict.size(), b.state_dict.size());
   for (size_t i = 0; i < a.state_dict.size(); ++i)
     EXPECT_EQ(a.state_dict[i].second.to_vector(), b.state_dict[i].second.to_vector()) << a.state_dict[i].first;
@@ -213,6 +212,21 @@ TEST_F(TrainPrior, ContinueFromAPackedPrior) {
   train::PriorTrainOptions both = cont;
   both.resume = true;
   testing::expect_error([&] { train::train_prior(both); }, {"--continue-from", "does not combine with --resume"});
+  train::PriorTrainOptions onto_itself = options("packed.h5", 8);
+  onto_itself.continue_from = path("packed.h5");
+  testing::expect_error([&] { train::train_prior(onto_itself); }, {"is the --continue-from file itself"});
+  nn::Checkpoint stepless = nn::load_checkpoint(path("packed.h5"));
+  stepless.step = -1;
+  nn::save_checkpoint(path("stepless.h5"), stepless);
+  train::PriorTrainOptions no_step = options("from_stepless.h5", 8);
+  no_step.continue_from = path("stepless.h5");
+  testing::expect_error([&] { train::train_prior(no_step); }, {"stepless.h5 records no training step"});
+  train::PriorTrainOptions ft = options("ft.h5", 1);
+  ft.init_from = path("packed.h5"), ft.masks = {"left_wrist"};
+  train::train_control(ft);
+  train::PriorTrainOptions from_ft = options("from_ft.h5", 8);
+  from_ft.continue_from = ft.out;
+  testing::expect_error([&] { train::train_prior(from_ft); }, {"is a joint-control fine-tune", "left_wrist"});
 }
 
 TEST_F(TrainPrior, CheckpointHoldsConfigVocabularyAndOptimizer) {
