@@ -12,6 +12,23 @@
 
 namespace pm::cli {
 
+void add_double_take_options(CLI::App* cmd, infer::DoubleTakeOptions& d, std::string& mask) {
+  cmd->add_option("--handshake", d.handshake, "Frames shared by consecutive intervals")->capture_default_str();
+  cmd->add_option("--blend", d.blend, "Frames of each soft-mask ramp in the second take")->capture_default_str();
+  cmd->add_option("--skip-steps", d.skip_steps, "Second take: skipped steps of the full 1000 (scaled when respaced)")
+      ->capture_default_str();
+  cmd->add_option("--soft-mask", mask, "code (handshake kept, ramps beside it) or paper (ramps into the handshake)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"code", "paper"}));
+  cmd->add_option("--m-hard", d.m_hard, "Ramp value far from the handshake")->capture_default_str();
+  cmd->add_option("--m-soft", d.m_soft, "Paper mask: value on the handshake")->capture_default_str();
+}
+
+infer::SoftMask soft_mask_from(const std::string& mask) {
+  PM_CHECK(mask == "code" || mask == "paper", "--soft-mask: expected code or paper, got '", mask, "'");
+  return mask == "paper" ? infer::SoftMask::kPaper : infer::SoftMask::kCode;
+}
+
 void add_double_take(CLI::App& app) {
   struct Opts {
     infer::DoubleTakeOptions d;
@@ -31,19 +48,10 @@ void add_double_take(CLI::App& app) {
                                            "(text,length in frames including handshakes)")
       ->excludes(text)
       ->check(CLI::ExistingFile);
-  cmd->add_option("--handshake", o->d.handshake, "Frames shared by consecutive intervals")->capture_default_str();
-  cmd->add_option("--blend", o->d.blend, "Frames of each soft-mask ramp in the second take")->capture_default_str();
-  cmd->add_option("--skip-steps", o->d.skip_steps, "Second take: skipped steps of the full 1000 (scaled when "
-                                                   "respaced)")
-      ->capture_default_str();
+  add_double_take_options(cmd, o->d, o->mask);
   cmd->add_option("--guidance", o->d.guidance, "Classifier-free guidance scale of the first take")->capture_default_str();
   cmd->add_flag("--first-take-only", o->first_only, "Skip the second take");
   cmd->add_flag("--second-take-only", o->second_only, "No handshake blending in the first take (as the original's flag)");
-  cmd->add_option("--soft-mask", o->mask, "code (handshake kept, ramps beside it) or paper (ramps into the handshake)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"code", "paper"}));
-  cmd->add_option("--m-hard", o->d.m_hard, "Ramp value far from the handshake")->capture_default_str();
-  cmd->add_option("--m-soft", o->d.m_soft, "Paper mask: value on the handshake")->capture_default_str();
   cmd->add_option("--steps", o->d.steps, "Sampling steps (respaced; 0: the model's default)")->capture_default_str();
   cmd->add_option("--seed", o->d.seed, "Random seed")->capture_default_str();
   cmd->add_option("--max-rows", o->d.max_rows, "Rows per network forward, bounding memory (0: all; the result is "
@@ -56,7 +64,7 @@ void add_double_take(CLI::App& app) {
     if (o->first_only && o->second_only) throw Error("double-take: --first-take-only and --second-take-only exclude each other");
     o->d.second_take = !o->first_only;
     o->d.first_take = !o->second_only;
-    o->d.mask = o->mask == "paper" ? infer::SoftMask::kPaper : infer::SoftMask::kCode;
+    o->d.mask = soft_mask_from(o->mask);
     std::vector<infer::Interval> intervals;
     if (!o->prompts.empty()) {
       if (!o->seconds.empty()) throw Error("double-take: --seconds goes with --text; a prompt file carries its lengths");

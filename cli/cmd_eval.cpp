@@ -102,6 +102,7 @@ void add_eval(CLI::App& app) {
   struct DtOpts {
     train::DoubleTakeEvalOptions e;
     EvalFiles f;
+    std::string mask = "code";
   };
   auto d = std::make_shared<DtOpts>();
   auto* dt = eval->add_subcommand("doubletake", "Compare naive concatenation, the first take and DoubleTake on test "
@@ -112,8 +113,7 @@ void add_eval(CLI::App& app) {
   dt->add_option("--intervals", d->e.intervals, "Prompts per sequence")->capture_default_str()->check(CLI::PositiveNumber);
   dt->add_option("--margin", d->e.margin, "Transition window: the handshake plus margin/2 frames each side")
       ->capture_default_str();
-  dt->add_option("--handshake", d->e.dt.handshake, "Handshake frames")->capture_default_str();
-  dt->add_option("--blend", d->e.dt.blend, "Second-take ramp frames")->capture_default_str();
+  add_double_take_options(dt, d->e.dt, d->mask);
   dt->add_option("--steps", d->e.dt.steps, "Sampling steps (0: the model's default)")->capture_default_str();
   dt->add_option("--guidance", d->e.dt.guidance, "Classifier-free guidance scale")->capture_default_str();
   dt->add_option("--max-rows", d->e.dt.max_rows, "Rows per network forward (0: all)")->capture_default_str();
@@ -122,6 +122,7 @@ void add_eval(CLI::App& app) {
   add_clip_option(dt);
   dt->callback([d] {
     d->e.data = d->f.data;
+    d->e.dt.mask = soft_mask_from(d->mask);
     run_eval(d->f, [&](const nn::Mdm& model, const train::Evaluator& ev, ProgressFn progress) {
       d->e.progress = std::move(progress);
       return train::evaluate_double_take(model, ev, d->e);

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "data/motion_file.h"
+#include "infer/double_take.h"
 #include "nn/mdm.h"
 
 namespace pm::cli {
@@ -49,6 +50,11 @@ const std::string& clip_option();
 std::unique_ptr<nn::Mdm> load_prior(const std::string& path);
 // Prints the prompt words that the model's vocabulary lacks, by name, to stderr.
 void warn_unknown_words(const std::vector<std::string>& unknown);
+
+// The DoubleTake options that `double-take` and `eval doubletake` share: --handshake, --blend,
+// --skip-steps, --soft-mask code|paper (into *mask; apply it with soft_mask_from), --m-hard, --m-soft.
+void add_double_take_options(CLI::App* cmd, infer::DoubleTakeOptions& d, std::string& mask);
+infer::SoftMask soft_mask_from(const std::string& mask);
 
 // --out (required), --html, --bvh, --npy of the sampling commands.
 struct MotionOutputs {

@@ -59,6 +59,13 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   for (const auto& n : prompts.names) labels.push_back(evaluator.class_index(family_of(families, n, fam_path)));
 
   DoubleTakeEvalResult r;
+  r.settings = {{"sequences", opt.sequences},       {"intervals", opt.intervals},
+                {"margin", opt.margin},             {"handshake", opt.dt.handshake},
+                {"blend", opt.dt.blend},            {"skip_steps", opt.dt.skip_steps},
+                {"guidance", opt.dt.guidance},      {"steps", opt.dt.steps},
+                {"soft_mask", opt.dt.mask == infer::SoftMask::kPaper ? "paper" : "code"},
+                {"m_hard", opt.dt.m_hard},          {"m_soft", opt.dt.m_soft},
+                {"seed", opt.dt.seed}};
   const int64_t F = model.config.input_feats();
   // The real row: the prompts' own motions, and random windows of `win` frames inside real clips.
   r.real.method = "real";
@@ -154,7 +161,8 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
                                            {"foot_skating", m.transition_skating}}},
                           {"sampling_seconds", m.seconds}};
   };
-  nlohmann::json j = {{"real", one(real)}, {"methods", nlohmann::json::array()}, {"gates", gates_json(gates)}};
+  nlohmann::json j = {{"settings", settings}, {"real", one(real)}, {"methods", nlohmann::json::array()},
+                      {"gates", gates_json(gates)}};
   for (const auto& m : methods) j["methods"].push_back(one(m));
   return j;
 }

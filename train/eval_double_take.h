@@ -53,6 +53,7 @@ struct DoubleTakeEvalResult {
   MethodScores real;  // prompts' own motions; transitions: random windows inside real clips
   std::vector<MethodScores> methods;  // naive, first_take, double_take
   std::vector<Gate> gates;
+  nlohmann::json settings;  // what the run used: sequences, intervals, handshake, blend, skip, soft mask, ...
   nlohmann::json to_json() const;
   std::string table() const;
 };

@@ -165,6 +165,16 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   EXPECT_DOUBLE_EQ(r.gates[1].limit, r.methods[0].intervals.accuracy - 0.05);
   EXPECT_EQ(r.to_json()["methods"].size(), 3u);
   EXPECT_NE(r.table().find("first_take"), std::string::npos);
+  EXPECT_EQ(r.to_json()["settings"]["soft_mask"], "code");
+  EXPECT_EQ(r.to_json()["settings"]["intervals"], 3);
+  // The paper's soft mask changes the second take only: naive and the first take keep their bits.
+  o.dt.mask = infer::SoftMask::kPaper;
+  o.progress = nullptr;
+  const train::DoubleTakeEvalResult p = train::evaluate_double_take(*model, ev, o);
+  EXPECT_EQ(p.to_json()["settings"]["soft_mask"], "paper");
+  EXPECT_EQ(p.methods[0].peak_jerk, r.methods[0].peak_jerk);
+  EXPECT_EQ(p.methods[1].peak_jerk, r.methods[1].peak_jerk);
+  EXPECT_NE(p.methods[2].peak_jerk, r.methods[2].peak_jerk);
   o.intervals = 1;
   testing::expect_error([&] { train::evaluate_double_take(*model, ev, o); }, {"at least 2 intervals"});
 }
