@@ -9,7 +9,9 @@ packages=(cmake g++ make git pkg-config libxsimd-dev libhdf5-dev libcli11-dev li
           nlohmann-json3-dev zlib1g-dev libicu-dev chromium)
 if [ "${1:-}" = "--peers" ]; then
   # OpenBLAS: without it Debian's torch runs its matrix products on the reference netlib BLAS.
-  packages+=(python3-torch python3-h5py python3-numpy python3-regex libopenblas0-pthread nodejs npm)
+  packages+=(python3-torch python3-h5py python3-numpy python3-regex libopenblas0-pthread)
+  # A node with its own npm (NodeSource's nodejs, which conflicts with Debian's npm) is used as it is.
+  command -v node >/dev/null && command -v npm >/dev/null || packages+=(nodejs npm)
 fi
 missing=()
 for p in "${packages[@]}"; do
