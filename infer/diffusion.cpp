@@ -46,8 +46,9 @@ int64_t parse_count(const std::string& s, const std::string& all) {
 }
 
 // Rows of x (dim 0) scaled: out[b] = a[b]·x[b] + c[b]·y[b] (y may be undefined).
-Tensor rowwise(const Tensor& x, const std::vector<float>& a, const Tensor& y, const std::vector<float>& c) {
-  Tensor out = Tensor::empty(x.shape());
+// out = a[b]·x + c[b]·y per row b, element by element, so out may be x itself (the sampler's step
+// then holds one tensor fewer).
+void rowwise_into(Tensor& out, const Tensor& x, const std::vector<float>& a, const Tensor& y, const std::vector<float>& c) {
   const int64_t B = x.size(0), n = x.numel() / std::max<int64_t>(B, 1);
   parallel_for(B * n, 16384, [&](int64_t lo, int64_t hi) {
     for (int64_t i = lo; i < hi; ++i) {
@@ -55,6 +56,11 @@ Tensor rowwise(const Tensor& x, const std::vector<float>& a, const Tensor& y, co
       out.data()[i] = a[b] * x.data()[i] + (y.defined() ? c[b] * y.data()[i] : 0.0f);
     }
   });
+}
+
+Tensor rowwise(const Tensor& x, const std::vector<float>& a, const Tensor& y, const std::vector<float>& c) {
+  Tensor out = Tensor::empty(x.shape());
+  rowwise_into(out, x, a, y, c);
   return out;
 }
 
@@ -181,7 +187,8 @@ Tensor GaussianDiffusion::p_sample(const Tensor& x0_hat, const Tensor& x_t, int6
   const float sigma = t == 0 ? 0.0f : static_cast<float>(std::exp(0.5 * log_variance_[t]));
   Tensor mean = rowwise(x0_hat, std::vector<float>(B, c1), x_t, std::vector<float>(B, c2));
   if (sigma == 0.0f) return mean;
-  return rowwise(mean, std::vector<float>(B, 1.0f), filtered(noise, keep), std::vector<float>(B, sigma));
+  rowwise_into(mean, mean, std::vector<float>(B, 1.0f), filtered(noise, keep), std::vector<float>(B, sigma));
+  return mean;
 }
 
 Tensor GaussianDiffusion::ddim_sample(const Tensor& x0_hat, const Tensor& x_t, int64_t t, const Tensor& noise,
@@ -197,7 +204,8 @@ Tensor GaussianDiffusion::ddim_sample(const Tensor& x0_hat, const Tensor& x_t, i
   const float a = static_cast<float>(std::sqrt(ab_prev) - dir * eps_scale), b = static_cast<float>(dir * eps_scale * inv);
   Tensor out = rowwise(x0_hat, std::vector<float>(B, a), x_t, std::vector<float>(B, b));
   if (t == 0 || sigma == 0.0) return out;
-  return rowwise(out, std::vector<float>(B, 1.0f), noise, std::vector<float>(B, static_cast<float>(sigma)));
+  rowwise_into(out, out, std::vector<float>(B, 1.0f), noise, std::vector<float>(B, static_cast<float>(sigma)));
+  return out;
 }
 
 }  // namespace pm::infer

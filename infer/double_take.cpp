@@ -160,7 +160,8 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
   // ---- Second take: one unconditional row per transition, inpainted with the soft mask.
   if (second) {
     const int64_t N2 = 2 * (N - 2 * h) + h;
-    Tensor rows = Tensor::zeros(Shape{K - 1, N2, F}), mask = Tensor::zeros(Shape{K - 1, N2, F});
+    // The mask is one value per frame (blend_known broadcasts it over the features).
+    Tensor rows = Tensor::zeros(Shape{K - 1, N2, F}), mask = Tensor::zeros(Shape{K - 1, N2, 1});
     std::vector<int64_t> m(static_cast<size_t>(K));
     for (int64_t i = 0; i < K; ++i) m[static_cast<size_t>(i)] = len[static_cast<size_t>(i)] - 2 * h;
     for (int64_t i = 0; i + 1 < K; ++i) {
@@ -169,7 +170,7 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
       copy_frames(rows, i, mi, x, i, mi + h, h);            // right_i (the handshake)
       copy_frames(rows, i, mi + h, x, i + 1, h, mj);        // mid_{i+1}
       const std::vector<float> mk = second_take_mask(N2, mi, opt);
-      for (int64_t f = 0; f < N2; ++f) std::fill_n(frames(mask, i, f), F, mk[static_cast<size_t>(f)]);
+      std::copy(mk.begin(), mk.end(), mask.data() + i * N2);
     }
     const std::vector<int64_t> s2 = chunk_starts(K - 1, opt.max_rows);
     std::vector<std::unique_ptr<Denoiser>> parts2;

@@ -75,7 +75,8 @@ class ChunkedDenoiser : public Denoiser {
   std::vector<int64_t> starts_;  // parts + 1 entries, the last the batch size
 };
 
-// x̂0·(1 − M) + known·M, with M broadcast from a suffix shape of x̂0's.
+// x̂0·(1 − M) + known·M, with M broadcast from a suffix shape of x̂0's, or one value per frame
+// (M of shape (B, T, 1) for x̂0 (B, T, F)).
 Tensor blend_known(const Tensor& x0_hat, const Tensor& known, const Tensor& mask);
 
 struct SampleOptions {

@@ -89,6 +89,22 @@ TEST(Sampler, HardInpaintingKeepsKnownFeaturesExactly) {
   for (int64_t i = 0; i < 3 * 7; ++i) EXPECT_NEAR(y.data()[i], known.data()[i], 1e-6);
 }
 
+// A per-frame mask (B, T, 1) gives the bits of the same mask spelled out over the features, and a
+// mask that is neither a suffix shape nor per-frame is refused.
+TEST(Sampler, BlendKnownTakesAPerFrameMask) {
+  const Tensor x0 = randn(Shape{2, 5, 3}, 8), known = randn(Shape{2, 5, 3}, 9);
+  Tensor frame_mask = Tensor::empty(Shape{2, 5, 1}), full = Tensor::empty(Shape{2, 5, 3});
+  for (int64_t i = 0; i < 10; ++i) {
+    frame_mask.data()[i] = 0.1f * static_cast<float>(i);
+    for (int64_t j = 0; j < 3; ++j) full.data()[i * 3 + j] = 0.1f * static_cast<float>(i);
+  }
+  const Tensor a = infer::blend_known(x0, known, frame_mask), b = infer::blend_known(x0, known, full);
+  EXPECT_EQ(a.to_vector(), b.to_vector());
+  EXPECT_EQ(a.data()[0], x0.data()[0]);  // mask 0: the prediction
+  EXPECT_NE(a.data()[3 * 5], x0.data()[3 * 5]);
+  EXPECT_THROW(infer::blend_known(x0, known, Tensor::zeros(Shape{2, 4, 1})), Error);
+}
+
 TEST(Sampler, SkipStepsStartFromTheNoisedInit) {
   Tiny m;
   infer::DiffusionConfig dc;
