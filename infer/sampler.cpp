@@ -47,10 +47,7 @@ Tensor GuidedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>&
   return out;
 }
 
-namespace {
-
-// out = x̂0·(1 − M) + known·M.
-void blend_known_into(Tensor& out, const Tensor& x0_hat, const Tensor& known, const Tensor& mask) {
+Tensor blend_known(const Tensor& x0_hat, const Tensor& known, const Tensor& mask) {
   PM_CHECK(known.shape() == x0_hat.shape(), "inpainting: expected known values of shape ", x0_hat.shape(), ", got ",
            known.shape());
   const int64_t n = x0_hat.numel(), k = mask.numel(), d = x0_hat.ndim();
@@ -61,17 +58,11 @@ void blend_known_into(Tensor& out, const Tensor& x0_hat, const Tensor& known, co
   PM_CHECK(k > 0 && (per_frame || n % k == 0), "inpainting: a mask of shape ", mask.shape(), " does not broadcast to ",
            x0_hat.shape());
   const int64_t F = per_frame ? x0_hat.size(static_cast<int>(d - 1)) : 1;
+  Tensor out = Tensor::empty(x0_hat.shape());
   for (int64_t i = 0; i < n; ++i) {
     const float m = per_frame ? mask.data()[i / F] : mask.data()[i % k];
     out.data()[i] = x0_hat.data()[i] * (1.0f - m) + known.data()[i] * m;
   }
-}
-
-}  // namespace
-
-Tensor blend_known(const Tensor& x0_hat, const Tensor& known, const Tensor& mask) {
-  Tensor out = Tensor::empty(x0_hat.shape());
-  blend_known_into(out, x0_hat, known, mask);
   return out;
 }
 
