@@ -20,6 +20,8 @@ void add_dataset(CLI::App& app) {
   synth->add_option("--out", o->out, "Output folder (created)")->required();
   synth->add_option("--seed", o->seed, "Random seed (the same seed writes the same files)")->capture_default_str();
   synth->add_option("--clips", o->clips, "Single-person clips (before mirroring)")->capture_default_str()->check(CLI::PositiveNumber);
+  synth->add_option("--sequential", o->sequential, "Also write this many two-action clips (\"... and then ...\") "
+                    "into the train split")->capture_default_str()->check(CLI::NonNegativeNumber);
   synth->add_flag("--two-person", o->two_person, "Write two-person interaction sequences instead");
   synth->add_option("--train-pairs", o->train_pairs, "Two-person train sequences")->capture_default_str();
   synth->add_option("--val-pairs", o->val_pairs, "Two-person validation sequences")->capture_default_str();

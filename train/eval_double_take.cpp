@@ -36,6 +36,20 @@ struct TransitionScores {
   }
 };
 
+// Accuracy of the sequences' end intervals and of their middle ones (rows are sequence-major).
+void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int64_t>& labels, int64_t intervals,
+                    MethodScores& m) {
+  int64_t ends = 0, ends_right = 0, middle = 0, middle_right = 0;
+  for (size_t i = 0; i < labels.size(); ++i) {
+    const int64_t k = static_cast<int64_t>(i) % intervals;
+    const bool right = predicted[i] == labels[i];
+    if (k == 0 || k == intervals - 1) ++ends, ends_right += right;
+    else ++middle, middle_right += right;
+  }
+  m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
+  m.accuracy_middle = middle ? static_cast<double>(middle_right) / static_cast<double>(middle) : 0.0;
+}
+
 }  // namespace
 
 DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
@@ -69,8 +83,10 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   const int64_t F = model.config.input_feats();
   // The real row: the prompts' own motions, and random windows of `win` frames inside real clips.
   r.real.method = "real";
+  std::vector<int64_t> real_predicted;
   r.real.intervals = score_set(evaluator, prompts.features, prompts.lengths, labels, ref_embedding, opt.diversity_pairs,
-                               opt.dt.seed + 1);
+                               opt.dt.seed + 1, &real_predicted);
+  split_accuracy(real_predicted, labels, opt.intervals, r.real);
   {
     TransitionScores ts;
     const Tensor joints = data::recover_from_ric(prompts.features);  // (P, T, 22, 3)
@@ -139,7 +155,10 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
       done += infer::double_take_steps(model, d, opt.intervals);
     }
     ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1);
+    std::vector<int64_t> predicted;
+    ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1,
+                             &predicted);
+    split_accuracy(predicted, labels, opt.intervals, ms);
     ts.finish(ms);
     r.methods.push_back(ms);
   }
@@ -155,7 +174,8 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
     return nlohmann::json{{"method", m.method},
                           {"intervals", {{"count", m.intervals.count}, {"accuracy", m.intervals.accuracy},
                                          {"fid", m.intervals.fid}, {"diversity", m.intervals.diversity},
-                                         {"foot_skating", m.intervals.foot_skating}}},
+                                         {"foot_skating", m.intervals.foot_skating},
+                                         {"accuracy_ends", m.accuracy_ends}, {"accuracy_middle", m.accuracy_middle}}},
                           {"transitions", {{"count", m.transitions}, {"peak_jerk", m.peak_jerk},
                                            {"area_under_jerk", m.area_under_jerk},
                                            {"foot_skating", m.transition_skating}}},
@@ -168,13 +188,13 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
 }
 
 std::string DoubleTakeEvalResult::table() const {
-  std::string t = "               |            intervals            |            transitions\n"
-                  "method         | accuracy      FID  foot skate  |  peak jerk       AUJ  foot skate\n";
+  std::string t = "               |                        intervals                        |            transitions\n"
+                  "method         | accuracy  (ends  middle)      FID  foot skate  |  peak jerk       AUJ  foot skate\n";
   auto row = [&](const MethodScores& m) {
-    char b[200];
-    std::snprintf(b, sizeof b, "%-14s | %7.1f %% %8.3f %11.4f  | %10.1f %9.2f %11.4f\n", m.method.c_str(),
-                  100 * m.intervals.accuracy, m.intervals.fid, m.intervals.foot_skating, m.peak_jerk,
-                  m.area_under_jerk, m.transition_skating);
+    char b[240];
+    std::snprintf(b, sizeof b, "%-14s | %7.1f %% (%5.1f %6.1f) %8.3f %11.4f  | %10.1f %9.2f %11.4f\n", m.method.c_str(),
+                  100 * m.intervals.accuracy, 100 * m.accuracy_ends, 100 * m.accuracy_middle, m.intervals.fid,
+                  m.intervals.foot_skating, m.peak_jerk, m.area_under_jerk, m.transition_skating);
     t += b;
   };
   row(real);

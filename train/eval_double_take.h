@@ -44,6 +44,9 @@ struct DoubleTakeEvalOptions {
 struct MethodScores {
   std::string method;
   SetScores intervals;  // accuracy, FID, diversity, foot skating of the intervals
+  // Accuracy of the first and last interval of each sequence (one handshake each) and of the
+  // others (two handshakes): where the first take's cross-fade costs accuracy, it shows here.
+  double accuracy_ends = 0, accuracy_middle = 0;
   int64_t transitions = 0;
   double peak_jerk = 0, area_under_jerk = 0, transition_skating = 0;  // transition means
   double seconds = 0;   // sampling wall time

@@ -58,7 +58,8 @@ RealSet real_set(const data::HumanMLDataset& ds, const std::vector<int64_t>& ind
 }
 
 SetScores score_set(const Evaluator& evaluator, const Tensor& features, const std::vector<int64_t>& lengths,
-                    const std::vector<int64_t>& labels, const Tensor& reference, int64_t diversity_pairs, uint64_t seed) {
+                    const std::vector<int64_t>& labels, const Tensor& reference, int64_t diversity_pairs, uint64_t seed,
+                    std::vector<int64_t>* predicted) {
   PM_CHECK(labels.size() == lengths.size(), "score_set: expected one label per motion (", lengths.size(), "), got ",
            labels.size());
   const Evaluator::Output out = evaluator.run(features, lengths);
@@ -71,6 +72,7 @@ SetScores score_set(const Evaluator& evaluator, const Tensor& features, const st
   Generator rng(seed);
   s.diversity = data::diversity(out.embedding, diversity_pairs, rng);
   s.foot_skating = mean_foot_skating(features, lengths);
+  if (predicted) *predicted = out.predicted;
   return s;
 }
 

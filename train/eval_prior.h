@@ -86,7 +86,9 @@ RealSet real_set(const data::HumanMLDataset& ds, const std::vector<int64_t>& ind
 
 // Scores of one set of motions (un-normalised features (N, T, F) with lengths) against reference
 // embeddings; `labels` are the expected class per motion. Shared with the other `eval` commands.
+// `predicted`, when set, receives the evaluator's class for each motion.
 SetScores score_set(const Evaluator& evaluator, const Tensor& features, const std::vector<int64_t>& lengths,
-                    const std::vector<int64_t>& labels, const Tensor& reference, int64_t diversity_pairs, uint64_t seed);
+                    const std::vector<int64_t>& labels, const Tensor& reference, int64_t diversity_pairs, uint64_t seed,
+                    std::vector<int64_t>* predicted = nullptr);
 
 }  // namespace pm::train

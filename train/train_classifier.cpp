@@ -59,7 +59,12 @@ ClassifierResult train_classifier(const ClassifierTrainOptions& opt) {
   const std::string fam_path = opt.data + "/families.txt";
   const auto fam = read_families(fam_path);
   std::set<std::string> classes;
-  for (const auto& [id, f] : fam) classes.insert(f);
+  for (const auto& [id, f] : fam) {
+    PM_CHECK(f.find('+') == std::string::npos, "train classifier: ", fam_path, " lists clip ", id, " as '", f,
+             "', a two-action clip (dataset synth --sequential); the classifier learns one action per clip: train it "
+             "on a corpus written without --sequential");
+    classes.insert(f);
+  }
   data::HumanMLDataset train_ds(opt.data, "train"), val_ds(opt.data, "val");
   PM_CHECK(train_ds.size() >= opt.batch, "train classifier: ", opt.data, " has ", train_ds.size(),
            " training items, fewer than one batch of ", opt.batch);

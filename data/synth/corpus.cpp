@@ -17,6 +17,7 @@
 #include "data/synth/captions.h"
 #include "data/synth/families.h"
 #include "data/synth/kinematics.h"
+#include "data/synth/sequential.h"
 #include "tensor/check.h"
 #include "tensor/parallel.h"
 
@@ -28,6 +29,7 @@ namespace fs = std::filesystem;
 // Streams of the per-clip generators other than the motion itself.
 constexpr uint64_t kCaptionKey = 0x6361707469306e73ull;
 constexpr uint64_t kSplitKey = 0x73706c6974733031ull;
+constexpr uint64_t kSequentialKey = 0x5365717565303031ull;
 constexpr int64_t kBatch = 64;
 
 std::string clip_id(int64_t i) {
@@ -112,6 +114,57 @@ struct ThreadScope {
   ~ThreadScope() { set_num_threads(saved); }
 };
 
+// One clip's three files (canonical joints, features, captions), mirrored when `mirror`; returns
+// the features.
+Tensor write_clip_files(const fs::path& root, const std::string& id, const Tensor& world_joints,
+                        const std::vector<std::string>& captions, bool mirror) {
+  const Tensor joints = mirror ? mirror_joints(world_joints) : world_joints;
+  Tensor canonical;
+  Tensor feats = joints_to_features(joints, FeatureOptions{}, &canonical);
+  write_npy((root / "new_joints" / (id + ".npy")).string(), canonical);
+  write_npy((root / "new_joint_vecs" / (id + ".npy")).string(), feats);
+  std::vector<std::string> text = captions;
+  if (mirror)
+    for (std::string& c : text) c = mirror_caption(c);
+  write_text(root / "texts" / (id + ".txt"), caption_lines(text));
+  return feats;
+}
+
+// The sequential clips' files; their ids are appended to the train list and families, their
+// labels.json entries (each line ending ",\n" but the last, which ends "\n") to `labels_out`.
+void write_sequential(const SynthOptions& opt, std::string& train_list, std::string& families, std::string& labels_out) {
+  const fs::path root(opt.out);
+  const int64_t n = opt.sequential;
+  const int copies = opt.mirrors ? 2 : 1;
+  std::vector<std::string> labels(n * copies), family(n);
+  batched(n, {}, [&](int64_t i) {
+    const SequentialClip clip = generate_sequential_clip(opt.seed, i);
+    family[i] = clip.first.family + "+" + clip.second.family;
+    Rng cap_rng(opt.seed ^ kCaptionKey ^ kSequentialKey, static_cast<uint64_t>(i));
+    const std::vector<std::string> caps = make_sequential_captions(clip, cap_rng, 3);
+    const std::string base = "S" + clip_id(i);
+    for (int m = 0; m < copies; ++m) {
+      const std::string id = (m ? "M" : "") + base;
+      write_clip_files(root, id, clip.joints, caps, m != 0);
+      const MotionLabel a = m ? mirror_label(clip.first) : clip.first, b = m ? mirror_label(clip.second) : clip.second;
+      const int64_t frames = clip.joints.size(0);
+      labels[i * copies + m] = json_string(id) + ": {\"family\": " + json_string(family[i]) +
+                               ", \"split\": \"train\", \"frames\": " + std::to_string(frames) +
+                               ", \"mirror_of\": " + (m ? json_string(base) : "null") +
+                               ", \"switch_frame\": " + std::to_string(clip.switch_frame) +
+                               ", \"first\": " + label_json(a, "train", clip.switch_frame, "") +
+                               ", \"second\": " + label_json(b, "train", frames - clip.switch_frame, "") + "}";
+    }
+  });
+  for (int64_t i = 0; i < n; ++i)
+    for (int m = 0; m < copies; ++m) {
+      const std::string id = (m ? "MS" : "S") + clip_id(i);
+      train_list += id + "\n";
+      families += id + " " + family[i] + "\n";
+    }
+  for (size_t k = 0; k < labels.size(); ++k) labels_out += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
+}
+
 void write_single(const SynthOptions& opt, const ProgressFn& progress) {
   const fs::path root(opt.out);
   for (const char* d : {"new_joints", "new_joint_vecs", "texts"}) make_dir(root / d);
@@ -131,15 +184,7 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
     const std::vector<std::string> caps = make_captions(clip.label, cap_rng, 3);
     for (int m = 0; m < copies; ++m) {
       const std::string id = clip_name(i, m != 0);
-      const Tensor joints = m ? mirror_joints(clip.joints) : clip.joints;
-      Tensor canonical;
-      Tensor feats = joints_to_features(joints, FeatureOptions{}, &canonical);
-      write_npy((root / "new_joints" / (id + ".npy")).string(), canonical);
-      write_npy((root / "new_joint_vecs" / (id + ".npy")).string(), feats);
-      std::vector<std::string> text = caps;
-      if (m)
-        for (std::string& c : text) c = mirror_caption(c);
-      write_text(root / "texts" / (id + ".txt"), caption_lines(text));
+      const Tensor feats = write_clip_files(root, id, clip.joints, caps, m != 0);
       const MotionLabel lab = m ? mirror_label(clip.label) : clip.label;
       labels[i * copies + m] = json_string(id) + ": " + label_json(lab, split[i], clip.joints.size(0), m ? clip_id(i) : "");
       if (split[i] == "train") features[i * copies + m] = feats;
@@ -161,6 +206,8 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
       fam += clip_name(i, m != 0) + " " + family[i] + "\n";
     }
   }
+  std::string seq_labels;
+  if (opt.sequential > 0) write_sequential(opt, lists[0], fam, seq_labels);
   write_text(root / "train.txt", lists[0]);
   write_text(root / "val.txt", lists[1]);
   write_text(root / "test.txt", lists[2]);
@@ -170,8 +217,8 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
   std::string json = "{\n\"format\": 1,\n\"fps\": 20,\n\"families\": [";
   for (size_t k = 0; k < family_names().size(); ++k) json += (k ? ", " : "") + json_string(family_names()[k]);
   json += "],\n\"clips\": {\n";
-  for (size_t k = 0; k < labels.size(); ++k) json += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
-  json += "}\n}\n";
+  for (size_t k = 0; k < labels.size(); ++k) json += labels[k] + (k + 1 < labels.size() || !seq_labels.empty() ? ",\n" : "\n");
+  json += seq_labels + "}\n}\n";
   write_text(root / "labels.json", json);
 }
 
@@ -261,12 +308,14 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   PM_CHECK(opt.threads >= 0, "synth: threads must be >= 0, got ", opt.threads);
   ThreadScope threads(opt.threads);
   if (opt.two_person) {
+    PM_CHECK(opt.sequential == 0, "synth: --sequential adds single-person clips; it does not combine with --two-person");
     PM_CHECK(opt.train_pairs >= 1 && opt.val_pairs >= 0 && opt.test_pairs >= 0,
              "synth: expected train pairs >= 1 and val/test pairs >= 0, got ", opt.train_pairs, "/", opt.val_pairs, "/",
              opt.test_pairs);
     write_two_person(opt, progress);
   } else {
     PM_CHECK(opt.clips >= 1, "synth: expected clips >= 1, got ", opt.clips);
+    PM_CHECK(opt.sequential >= 0, "synth: expected sequential clips >= 0, got ", opt.sequential);
     write_single(opt, progress);
   }
 }

@@ -7,7 +7,8 @@
 //   `caption#tokens#0.0#0.0`)   Mean.npy, Std.npy (train split, mirrors included)   train.txt,
 //   val.txt, test.txt, train_val.txt, all.txt (ids, mirrors included in every split as in
 //   HumanML3D)   families.txt (`<id> <family>` per line)   labels.json (id -> family, split,
-//   frames, parameters, arm overlay; mirrors map to their swapped parameters).
+//   frames, parameters, arm overlay; mirrors map to their swapped parameters). Sequential clips
+//   (train only) have the family `<first>+<second>` and their two labels and switch frame.
 //   Ids are 6-digit (000000...), mirrors M000000... (joints mirrored, left/right swapped in text).
 // Two person (DIR/), splits train, validation, test:
 //   new_joint_vecs/<split>/<seq>_p{0,1}.npy and _p{0,1}_M.npy; new_joints/<split>/ likewise;
@@ -28,6 +29,9 @@ struct SynthOptions {
   std::string out;           // output folder (created; existing files are overwritten)
   uint64_t seed = 0;
   int64_t clips = 5000;      // single-person clips (before mirroring)
+  // Two-action clips (sequential.h) added to the train split, ids S000000... (mirrors MS000000...).
+  // Mean/Std stay those of the single train clips, so every other file is the same with or without.
+  int64_t sequential = 0;
   bool two_person = false;
   int64_t train_pairs = 14, val_pairs = 4, test_pairs = 4;
   int threads = 0;           // 0: the current OpenMP setting

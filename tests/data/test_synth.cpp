@@ -11,6 +11,8 @@
 #include <set>
 #include <sstream>
 
+#include <nlohmann/json.hpp>
+
 #include "data/motion_repr.h"
 #include "data/npy.h"
 #include "data/skeleton.h"
@@ -18,6 +20,7 @@
 #include "data/synth/corpus.h"
 #include "data/synth/families.h"
 #include "data/synth/kinematics.h"
+#include "data/synth/sequential.h"
 
 namespace pm::data::synth {
 namespace {
@@ -423,6 +426,124 @@ TEST(Synth, TwoPersonLayoutAndCanonRoundTrip) {
     }
   }
   fs::remove_all(dir);
+}
+
+// Facing of frame t (yaw from +Z): forward = up × (right − left) over the hips and the shoulders.
+double facing(const Tensor& joints, int64_t t) {
+  P3 p{joints};
+  const int f = static_cast<int>(t);
+  const V3 a = (p.v(f, kRightHip) - p.v(f, kLeftHip)) + (p.v(f, kRightShoulder) - p.v(f, kLeftShoulder));
+  return std::atan2(a.z, -a.x);
+}
+
+TEST(Synth, JoinActionsKeepsTheFirstAndPlacesTheSecondRigidly) {
+  // A turn that ends facing well away from +Z, then a walk.
+  SynthClip a = generate_family_clip("turn_in_place", 3, 0);
+  for (int64_t k = 1; k < 20 && std::fabs(facing(a.joints, a.joints.size(0) - 1)) < 0.5; ++k)
+    a = generate_family_clip("turn_in_place", 3, k);
+  const SynthClip b = generate_family_clip("walk", 3, 6);
+  const int64_t t1 = a.joints.size(0), t2 = b.joints.size(0), blend = kSequentialBlend;
+  EXPECT_NEAR(facing(b.joints, 0), 0.0, 0.05) << "clips start facing +Z";
+  const Tensor out = join_actions(a.joints, b.joints, blend);
+  ASSERT_EQ(out.shape(), (Shape{t1 + t2 - blend, kJoints, 3}));
+  P3 o{out}, pa{a.joints}, pb{b.joints};
+  // Before the cross-fade: the first action's frames, bit for bit.
+  for (int t = 0; t < t1 - blend; ++t)
+    for (int k = 0; k < kJoints; ++k)
+      for (int c = 0; c < 3; ++c) ASSERT_EQ(o.at(t, k, c), pa.at(t, k, c));
+  // After it: the second action moved rigidly, so every distance to its root at the handover is kept.
+  const int h = static_cast<int>(t1);
+  for (int i = 0; i + blend < t2; i += 7)
+    for (int k = 0; k < kJoints; ++k)
+      EXPECT_NEAR(norm(o.v(h + i, k) - o.v(h, kPelvis)), norm(pb.v(static_cast<int>(blend) + i, k) - pb.v(static_cast<int>(blend), kPelvis)), 1e-4);
+  // ... and turned to the first action's last facing: the walk heads the way the turn ended.
+  const double end_facing = facing(a.joints, t1 - 1);
+  EXPECT_GT(std::fabs(end_facing), 0.3) << "this turn ends facing elsewhere than +Z";
+  const V3 walked = o.v(static_cast<int>(out.size(0)) - 1, kPelvis) - o.v(h, kPelvis);
+  EXPECT_NEAR(std::remainder(std::atan2(walked.x, walked.z) - end_facing, 2 * kPi), 0.0, 0.15);
+  // The cross-fade lies between the two: no frame of it is either clip alone.
+  EXPECT_NE(o.at(h - 1, kLeftWrist, 1), pa.at(h - 1, kLeftWrist, 1));
+  EXPECT_THROW(join_actions(a.joints, b.joints.narrow(0, 0, 5), blend), Error);
+}
+
+TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
+  const auto& firsts = sequential_first_families();
+  const auto& seconds = sequential_second_families();
+  EXPECT_EQ(std::count(seconds.begin(), seconds.end(), "stand_up"), 0);
+  EXPECT_EQ(std::count(firsts.begin(), firsts.end(), "walk"), 0) << "a walk stops mid-stride";
+  std::set<std::string> pairs;
+  for (int64_t i = 0; i < 24; ++i) {
+    SCOPED_TRACE(i);
+    const SequentialClip c = generate_sequential_clip(4, i);
+    EXPECT_EQ(std::count(firsts.begin(), firsts.end(), c.first.family), 1);
+    EXPECT_EQ(std::count(seconds.begin(), seconds.end(), c.second.family), 1);
+    EXPECT_NE(c.first.family, c.second.family);
+    pairs.insert(c.first.family + "+" + c.second.family);
+    const int64_t T = c.joints.size(0);
+    EXPECT_LE(T, kMaxFrames);
+    EXPECT_GE(c.switch_frame, 40 - kSequentialBlend);
+    EXPECT_LT(c.switch_frame, T - 40);
+    // The cross-fade keeps the bones (as the single clips, 1 mm), the feet on the floor, no skating, no jump.
+    EXPECT_LT(max_bone_deviation(c.joints), 1e-3);
+    EXPECT_GE(min_foot_height(c.joints), -0.01);
+    EXPECT_LT(skating_ratio(c.joints), 0.05);
+    EXPECT_LT(max_acceleration(c.joints), 0.25);
+    Rng r(8, static_cast<uint64_t>(i));
+    for (const std::string& cap : make_sequential_captions(c, r, 3)) {
+      EXPECT_NE(cap.find(" and then "), std::string::npos) << cap;
+      EXPECT_TRUE(unknown_words(cap).empty()) << cap;
+    }
+  }
+  EXPECT_GE(pairs.size(), 20u) << "the pairs vary";
+  const SequentialClip a = generate_sequential_clip(4, 3), b = generate_sequential_clip(4, 3);
+  EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
+}
+
+TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
+  const fs::path plain = temp_dir("plain"), seq = temp_dir("seq");
+  SynthOptions opt;
+  opt.seed = 21, opt.clips = 48, opt.out = plain.string();
+  synthesize_corpus(opt);
+  opt.sequential = 6, opt.out = seq.string();
+  synthesize_corpus(opt);
+  const auto fp = folder_bytes(plain), fs_ = folder_bytes(seq);
+  // Every single-clip file, Mean/Std and the val/test lists are unchanged.
+  for (const auto& [name, bytes] : fp) {
+    if (name == "train.txt" || name == "train_val.txt" || name == "all.txt" || name == "families.txt" ||
+        name == "labels.json")
+      continue;
+    ASSERT_TRUE(fs_.count(name)) << name;
+    EXPECT_TRUE(bytes == fs_.at(name)) << name;
+  }
+  const auto train = lines(seq / "train.txt"), plain_train = lines(plain / "train.txt");
+  ASSERT_EQ(train.size(), plain_train.size() + 12);
+  EXPECT_TRUE(std::equal(plain_train.begin(), plain_train.end(), train.begin()));
+  EXPECT_EQ(train[plain_train.size()], "S000000");
+  EXPECT_EQ(train[plain_train.size() + 1], "MS000000");
+  std::map<std::string, std::string> fam;
+  for (const std::string& l : lines(seq / "families.txt")) fam[l.substr(0, l.find(' '))] = l.substr(l.find(' ') + 1);
+  const nlohmann::json labels = nlohmann::json::parse(slurp(seq / "labels.json"));
+  for (int64_t i = 0; i < 6; ++i) {
+    char id[16];
+    std::snprintf(id, sizeof id, "S%06lld", static_cast<long long>(i));
+    const SequentialClip c = generate_sequential_clip(21, i);
+    EXPECT_EQ(fam.at(id), c.first.family + "+" + c.second.family);
+    const nlohmann::json& l = labels.at("clips").at(id);
+    EXPECT_EQ(l.at("family"), fam.at(id));
+    EXPECT_EQ(l.at("split"), "train");
+    EXPECT_EQ(l.at("switch_frame"), c.switch_frame);
+    EXPECT_EQ(l.at("first").at("family"), c.first.family);
+    EXPECT_EQ(labels.at("clips").at(std::string("M") + id).at("mirror_of"), id);
+    const Tensor feats = read_npy_tensor((seq / "new_joint_vecs" / (std::string(id) + ".npy")).string());
+    EXPECT_EQ(feats.shape(), (Shape{c.joints.size(0) - 1, kFeatures}));
+    const auto text = lines(seq / "texts" / (std::string(id) + ".txt"));
+    ASSERT_EQ(text.size(), 3u);
+    EXPECT_NE(text[0].find(" and then "), std::string::npos);
+  }
+  opt.two_person = true;
+  EXPECT_THROW(synthesize_corpus(opt), Error);
+  fs::remove_all(plain);
+  fs::remove_all(seq);
 }
 
 }  // namespace

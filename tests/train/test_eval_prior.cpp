@@ -71,7 +71,8 @@ TEST_F(EvalPrior, RealMotionsAgainstThemselvesHaveZeroFidAndTheEvaluatorsAccurac
   std::vector<int64_t> labels;
   for (const auto& n : b.names) labels.push_back(ev.class_index(train::family_of(fam, n, "families.txt")));
   const Tensor emb = ev.run(raw, b.lengths).embedding;
-  const train::SetScores s = train::score_set(ev, raw, b.lengths, labels, emb, 100, 0);
+  std::vector<int64_t> predicted;
+  const train::SetScores s = train::score_set(ev, raw, b.lengths, labels, emb, 100, 0, &predicted);
   EXPECT_EQ(s.count, test.size());
   // The same set twice: Fréchet distance zero up to the double-precision square root (|Σ| ~ 1).
   EXPECT_NEAR(s.fid, 0.0, 1e-6);
@@ -79,6 +80,7 @@ TEST_F(EvalPrior, RealMotionsAgainstThemselvesHaveZeroFidAndTheEvaluatorsAccurac
   const auto pred = ev.run(raw, b.lengths).predicted;
   int64_t correct = 0;
   for (size_t i = 0; i < labels.size(); ++i) correct += pred[i] == labels[i];
+  EXPECT_EQ(predicted, pred);
   EXPECT_DOUBLE_EQ(s.accuracy, static_cast<double>(correct) / static_cast<double>(labels.size()));
   EXPECT_GT(s.accuracy, 3.0 / 22);  // a briefly trained evaluator still beats chance (1/22) clearly
   EXPECT_GT(s.diversity, 0.0);
@@ -155,7 +157,10 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
     EXPECT_EQ(m.transitions, 4);  // 2 per sequence of 3 intervals
     EXPECT_GT(m.peak_jerk, 0.0);
     EXPECT_GT(m.area_under_jerk, 0.0);
+    // 4 end intervals (one handshake) and 2 middle ones (two) make up the overall accuracy.
+    EXPECT_NEAR(m.intervals.accuracy, (4 * m.accuracy_ends + 2 * m.accuracy_middle) / 6, 1e-12) << m.method;
   }
+  EXPECT_NEAR(r.real.intervals.accuracy, (4 * r.real.accuracy_ends + 2 * r.real.accuracy_middle) / 6, 1e-12);
   EXPECT_EQ(r.real.intervals.count, 6);
   EXPECT_GT(r.real.transitions, 0);
   // The methods differ only in the blending, so their samples differ.

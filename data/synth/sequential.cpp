@@ -1,0 +1,148 @@
+// Two-action clips (see sequential.h).
+#include "data/synth/sequential.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "data/skeleton.h"
+#include "data/synth/captions.h"
+#include "tensor/check.h"
+
+namespace pm::data::synth {
+namespace {
+
+// Streams of the sequential clips, disjoint from the single clips' (which use the corpus seed
+// itself with the clip index as the stream).
+constexpr uint64_t kPickKey = 0x7365717069636b31ull;
+constexpr uint64_t kFirstKey = 0x7365716669727331ull;
+constexpr uint64_t kSecondKey = 0x7365717365636f6eull;
+constexpr int kAttempts = 256;  // clip draws per pair of families before the pair is drawn again
+
+// Heading (yaw, yaw_rotate's convention: +Z is 0) of frame t: forward = up × (right − left) from
+// the hips and the shoulders, as HumanML3D's face direction.
+float heading_at(const Tensor& joints, int64_t t) {
+  const float* p = joints.data() + t * kJoints * 3;
+  auto x = [&](int j) { return p[3 * j]; };
+  auto z = [&](int j) { return p[3 * j + 2]; };
+  const float ax = (x(kRightHip) - x(kLeftHip)) + (x(kRightShoulder) - x(kLeftShoulder));
+  const float az = (z(kRightHip) - z(kLeftHip)) + (z(kRightShoulder) - z(kLeftShoulder));
+  return std::atan2(az, -ax);  // forward = (az, 0, −ax)
+}
+
+// Drops a leading subject ("a man waves" -> "waves"); a caption without one is kept whole.
+std::string verb_phrase(const std::string& caption) {
+  for (const char* s : {"a person ", "someone ", "a man ", "a woman ", "the person ", "a figure ", "a human "}) {
+    const std::string p(s);
+    if (caption.compare(0, p.size(), p) == 0) return caption.substr(p.size());
+  }
+  return caption;
+}
+
+}  // namespace
+
+const std::vector<std::string>& sequential_first_families() {
+  static const std::vector<std::string> f = {"bow",   "clap",       "idle",      "jump_forward", "jump_in_place",
+                                             "kick",  "march_in_place", "punch", "raise_arms",   "squat",
+                                             "stretch", "throw",    "turn_in_place", "wave",     "stand_up"};
+  return f;
+}
+
+const std::vector<std::string>& sequential_second_families() {
+  static const std::vector<std::string> f = [] {
+    std::vector<std::string> out;
+    for (const std::string& n : family_names())
+      if (n != "stand_up") out.push_back(n);
+    return out;
+  }();
+  return f;
+}
+
+Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend) {
+  PM_CHECK(first.ndim() == 3 && second.ndim() == 3 && first.size(1) == kJoints && second.size(1) == kJoints &&
+               first.size(2) == 3 && second.size(2) == 3,
+           "join_actions: expected two (T, 22, 3) joint tensors, got ", first.shape().str(), " and ",
+           second.shape().str());
+  const int64_t t1 = first.size(0), t2 = second.size(0);
+  PM_CHECK(blend >= 0 && blend <= t1 && blend <= t2, "join_actions: a blend of ", blend, " frames needs clips at least "
+           "that long, got ", t1, " and ", t2);
+  const int64_t per = kJoints * 3, n = t1 + t2 - blend;
+  // The second action turned to the first's last heading and moved to its last root position.
+  const float yaw = heading_at(first, t1 - 1) - heading_at(second, 0);
+  const float* f_end = first.data() + (t1 - 1) * per;
+  const float* s0 = second.data();
+  Tensor placed = Tensor::zeros(second.shape());
+  for (int64_t t = 0; t < t2; ++t)
+    for (int j = 0; j < kJoints; ++j) {
+      const float* p = second.data() + (t * kJoints + j) * 3;
+      const V3 v = yaw_rotate(V3{p[0] - s0[0], p[1], p[2] - s0[2]}, yaw);
+      float* q = placed.data() + (t * kJoints + j) * 3;
+      q[0] = v.x + f_end[0], q[1] = v.y, q[2] = v.z + f_end[2];
+    }
+  Tensor out = Tensor::zeros(Shape{n, kJoints, 3});
+  float* o = out.data();
+  std::copy(first.data(), first.data() + (t1 - blend) * per, o);
+  for (int64_t k = 0; k < blend; ++k) {
+    // Weights strictly inside (0, 1): the first and the last blended frame are neither clip alone.
+    const float w = smoothstep(static_cast<float>(k + 1) / static_cast<float>(blend + 1));
+    const float* a = first.data() + (t1 - blend + k) * per;
+    const float* b = placed.data() + k * per;
+    float* q = o + (t1 - blend + k) * per;
+    auto at = [](const float* p, int j) { return V3{p[3 * j], p[3 * j + 1], p[3 * j + 2]}; };
+    // The root moves linearly; every bone turns from one pose's direction to the other's and keeps
+    // its length (parents come before their children in the joint order).
+    const V3 root = lerp(at(a, 0), at(b, 0), w);
+    q[0] = root.x, q[1] = root.y, q[2] = root.z;
+    for (int j = 1; j < kJoints; ++j) {
+      const int p = kParents[static_cast<size_t>(j)];
+      const V3 da = at(a, j) - at(a, p), db = at(b, j) - at(b, p);
+      V3 d = lerp(da, db, w);
+      const float len = norm(d);
+      d = len > 1e-6f ? d * (norm(da) / len) : da;
+      const V3 v = at(q, p) + d;
+      q[3 * j] = v.x, q[3 * j + 1] = v.y, q[3 * j + 2] = v.z;
+    }
+    // Turning the leg bones can sink a foot: the frame is moved vertically so that its lowest foot
+    // joint is as high as the two poses' lowest, interpolated.
+    auto lowest = [](const float* p) {
+      float y = p[3 * kLeftAnkle + 1];
+      for (int j : {kRightAnkle, kLeftFoot, kRightFoot}) y = std::min(y, p[3 * j + 1]);
+      return y;
+    };
+    const float lift = (1 - w) * lowest(a) + w * lowest(b) - lowest(q);
+    for (int j = 0; j < kJoints; ++j) q[3 * j + 1] += lift;
+  }
+  std::copy(placed.data() + blend * per, placed.data() + t2 * per, o + t1 * per);
+  return out;
+}
+
+SequentialClip generate_sequential_clip(uint64_t seed, int64_t index) {
+  const auto& firsts = sequential_first_families();
+  const auto& seconds = sequential_second_families();
+  Rng pick(seed ^ kPickKey, static_cast<uint64_t>(index));
+  for (int round = 0;; ++round) {
+    PM_CHECK(round < 64, "synth: no two actions fit in ", kMaxFrames, " frames for sequential clip ", index);
+    const std::string& a = firsts[static_cast<size_t>(pick.integer(0, static_cast<int>(firsts.size()) - 1))];
+    const std::string& b = seconds[static_cast<size_t>(pick.integer(0, static_cast<int>(seconds.size()) - 1))];
+    if (a == b) continue;
+    for (int k = 0; k < kAttempts; ++k) {
+      const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
+      SynthClip c1 = generate_family_clip(a, seed ^ kFirstKey, static_cast<int64_t>(stream));
+      SynthClip c2 = generate_family_clip(b, seed ^ kSecondKey, static_cast<int64_t>(stream));
+      if (c1.joints.size(0) + c2.joints.size(0) - kSequentialBlend > kMaxFrames) continue;
+      SequentialClip s;
+      s.joints = join_actions(c1.joints, c2.joints, kSequentialBlend);
+      s.first = std::move(c1.label), s.second = std::move(c2.label);
+      s.switch_frame = c1.joints.size(0) - kSequentialBlend;
+      return s;
+    }
+  }
+}
+
+std::vector<std::string> make_sequential_captions(const SequentialClip& clip, Rng& rng, int n) {
+  const std::vector<std::string> a = make_captions(clip.first, rng, n), b = make_captions(clip.second, rng, n);
+  std::vector<std::string> out;
+  for (int i = 0; i < n; ++i) out.push_back(a[static_cast<size_t>(i)] + " and then " + verb_phrase(b[static_cast<size_t>(i)]));
+  return out;
+}
+
+}  // namespace pm::data::synth

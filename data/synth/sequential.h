@@ -1,0 +1,46 @@
+// Two-action clips of the procedural corpus ("a person bows and then jumps forward"), as HumanML3D
+// has many: every other clip shows one action from rest to rest, so a prior trained on those alone
+// has never seen one action turn into another inside a clip, which is what DoubleTake's handshakes
+// ask of it. A sequential clip is a first action that ends at rest, then a second one started where
+// and facing the way the first one ended, cross-faded over kSequentialBlend frames, all within the
+// corpus's 196 frames. `dataset synth --sequential N` adds N of them to the train split only.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "data/synth/families.h"
+#include "data/synth/kinematics.h"
+
+namespace pm::data::synth {
+
+constexpr int64_t kSequentialBlend = 10;  // frames over which the first action fades into the second
+
+struct SequentialClip {
+  Tensor joints;        // (T, 22, 3), T <= 196, world as the single clips (origin, facing +Z at frame 0)
+  MotionLabel first, second;
+  int64_t switch_frame = 0;  // the first frame of the cross-fade (the first action's length − blend)
+};
+
+// The first actions: families that end standing still (locomotion clips stop mid-stride, and a
+// clip that ends seated cannot lead into a standing action).
+const std::vector<std::string>& sequential_first_families();
+// The second actions: families that start standing (all but stand_up).
+const std::vector<std::string>& sequential_second_families();
+
+// Sequential clip `index`: the pair of families is drawn from the clip's own stream, each action's
+// clip from streams disjoint from the single clips', retried until the two fit in 196 frames.
+SequentialClip generate_sequential_clip(uint64_t seed, int64_t index);
+
+// n captions "<first> and then <second>", the second's subject dropped ("a man waves" -> "waves").
+std::vector<std::string> make_sequential_captions(const SequentialClip& clip, Rng& rng, int n);
+
+// The two actions' joints placed one after the other: `second` (starting at the origin facing +Z)
+// is turned and moved to where `first` ends, facing its last frame's heading, and the last `blend`
+// frames of `first` are cross-faded into the first `blend` frames of it (the root linearly, each bone
+// turning between the two poses' directions at its own length, the frame lifted so that its lowest
+// foot joint is the two poses' lowest, interpolated). (T1 + T2 − blend, 22, 3).
+Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend);
+
+}  // namespace pm::data::synth
