@@ -21,6 +21,7 @@
 #include "data/synth/families.h"
 #include "data/synth/kinematics.h"
 #include "data/synth/sequential.h"
+#include "train/train_classifier.h"
 
 namespace pm::data::synth {
 namespace {
@@ -540,6 +541,16 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
     ASSERT_EQ(text.size(), 3u);
     EXPECT_NE(text[0].find(" and then "), std::string::npos);
   }
+  // The classifier's classes are single actions: it refuses the corpus, naming a two-action clip.
+  train::ClassifierTrainOptions c;
+  c.data = seq.string(), c.out = (seq / "clf.h5").string();
+  try {
+    train::train_classifier(c);
+    ADD_FAILURE() << "train classifier accepted a corpus with two-action clips";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--sequential"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(seq / "clf.h5"));
   opt.two_person = true;
   EXPECT_THROW(synthesize_corpus(opt), Error);
   fs::remove_all(plain);
