@@ -174,8 +174,9 @@ struct LocoStyle {
 };
 
 // A locomotion along heading + rel_dir at `speed`, with an optional constant turn rate (rad/s),
-// starting from rest; it ends in rest (stop=true) or keeps going to the last frame.
-void locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float turn_rate, bool stop) {
+// starting from rest; it ends in rest (stop=true) or keeps going to the last frame. Returns whether
+// it stops: a clip too short for both ramps keeps going even when asked to stop.
+bool locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float turn_rate, bool stop) {
   const int T = ch.T;
   const float go = r.range(2, 10);
   const float ramp = std::clamp(st.speed * 8.0f, 10.0f, 24.0f);
@@ -198,6 +199,7 @@ void locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float 
     ch.spine_bend[t] = 0.5f * st.lean * e;
   }
   arm_swing(ch, st.arm_amp, st.arm_bent);
+  return stop;
 }
 
 // An arm action over a locomotion (walks forward while waving, ...), over part of the clip.
@@ -244,8 +246,7 @@ Tensor fam_walk(Gen& g, int gait) {  // 0 walk, 1 jog, 2 run
     turn = g.r.sign() * g.r.range(0.25f, 0.6f);
     turn_word = turn > 0 ? "left" : "right";
   }
-  const bool stop = g.r.chance(0.4f);
-  locomotion(ch, g.r, st, 0.0f, turn, stop);
+  const bool stop = locomotion(ch, g.r, st, 0.0f, turn, g.r.chance(0.4f));
   g.lab.family = names[gait];
   g.word("curve", turn_word);
   g.word("ending", stop ? "stop" : "continue");

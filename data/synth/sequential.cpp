@@ -41,10 +41,25 @@ std::string verb_phrase(const std::string& caption) {
 }  // namespace
 
 const std::vector<std::string>& sequential_first_families() {
-  static const std::vector<std::string> f = {"bow",   "clap",       "idle",      "jump_forward", "jump_in_place",
-                                             "kick",  "march_in_place", "punch", "raise_arms",   "squat",
-                                             "stretch", "throw",    "turn_in_place", "wave",     "stand_up"};
+  static const std::vector<std::string> f = [] {
+    std::vector<std::string> out;
+    for (const std::string& n : family_names())
+      if (n != "sit_down") out.push_back(n);
+    return out;
+  }();
   return f;
+}
+
+bool ends_at_rest(const Tensor& joints) {
+  PM_CHECK(joints.ndim() == 3 && joints.size(1) == kJoints && joints.size(2) == 3 && joints.size(0) >= kRestFrames + 1,
+           "ends_at_rest: expected (T > ", kRestFrames, ", 22, 3) joints, got ", joints.shape().str());
+  const int64_t T = joints.size(0), per = kJoints * 3;
+  for (int64_t t = T - kRestFrames; t < T; ++t) {
+    const float* a = joints.data() + (t - 1) * per;
+    const float* b = joints.data() + t * per;
+    if (std::hypot(b[0] - a[0], b[2] - a[2]) * static_cast<float>(kFps) > kRestSpeed) return false;
+  }
+  return true;
 }
 
 const std::vector<std::string>& sequential_second_families() {
@@ -127,6 +142,7 @@ SequentialClip generate_sequential_clip(uint64_t seed, int64_t index) {
     for (int k = 0; k < kAttempts; ++k) {
       const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
       SynthClip c1 = generate_family_clip(a, seed ^ kFirstKey, static_cast<int64_t>(stream));
+      if (!ends_at_rest(c1.joints)) continue;  // a locomotion that keeps going to its last frame
       SynthClip c2 = generate_family_clip(b, seed ^ kSecondKey, static_cast<int64_t>(stream));
       if (c1.joints.size(0) + c2.joints.size(0) - kSequentialBlend > kMaxFrames) continue;
       SequentialClip s;

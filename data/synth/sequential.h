@@ -1,7 +1,7 @@
 // Two-action clips of the procedural corpus ("a person bows and then jumps forward"), as HumanML3D
 // has many: every other clip shows one action from rest to rest, so a prior trained on those alone
 // has never seen one action turn into another inside a clip, which is what DoubleTake's handshakes
-// ask of it. A sequential clip is a first action that ends at rest, then a second one started where
+// ask of it. A sequential clip is a first action whose clip ends at rest, then a second one started where
 // and facing the way the first one ended, cross-faded over kSequentialBlend frames, all within the
 // corpus's 196 frames. `dataset synth --sequential N` adds N of them to the train split only.
 #pragma once
@@ -23,9 +23,16 @@ struct SequentialClip {
   int64_t switch_frame = 0;  // the first frame of the cross-fade (the first action's length − blend)
 };
 
-// The first actions: families that end standing still (locomotion clips stop mid-stride, and a
-// clip that ends seated cannot lead into a standing action).
+// The first actions: every family but sit_down (a clip that ends seated cannot lead into a standing
+// action). Its clip must end at rest (ends_at_rest): a locomotion is redrawn until it stops, so the
+// corpus shows walks, jogs and runs that stop and turn into something else, as DoubleTake's middle
+// intervals must.
 const std::vector<std::string>& sequential_first_families();
+// Whether the root stands still (horizontal speed at most kRestSpeed) over the last kRestFrames
+// frames: the cross-fade's 10 and 5 before it.
+constexpr int64_t kRestFrames = 15;
+constexpr float kRestSpeed = 0.05f;  // m/s
+bool ends_at_rest(const Tensor& joints);
 // The second actions: families that start standing (all but stand_up).
 const std::vector<std::string>& sequential_second_families();
 

@@ -21,6 +21,7 @@
 #include "data/synth/families.h"
 #include "data/synth/kinematics.h"
 #include "data/synth/sequential.h"
+#include "support/expect.h"
 #include "train/train_classifier.h"
 
 namespace pm::data::synth {
@@ -467,12 +468,33 @@ TEST(Synth, JoinActionsKeepsTheFirstAndPlacesTheSecondRigidly) {
   EXPECT_THROW(join_actions(a.joints, b.joints.narrow(0, 0, 5), blend), Error);
 }
 
+TEST(Synth, EndsAtRestTellsAStoppedWalkFromOneThatKeepsGoing) {
+  // fam_walk records whether it stops ("ending" stop / continue); the joints must say the same.
+  int stopped = 0, going = 0;
+  for (int64_t i = 0; i < 40 && (stopped < 3 || going < 3); ++i) {
+    const SynthClip c = generate_family_clip("jog", 9, i);
+    if (c.label.word("ending") == "stop") {
+      EXPECT_TRUE(ends_at_rest(c.joints)) << i;
+      ++stopped;
+    } else {
+      EXPECT_FALSE(ends_at_rest(c.joints)) << i;
+      ++going;
+    }
+  }
+  EXPECT_GE(stopped, 3);
+  EXPECT_GE(going, 3);
+  EXPECT_TRUE(ends_at_rest(generate_family_clip("wave", 9, 0).joints));
+  pm::testing::expect_error([] { ends_at_rest(Tensor::zeros(Shape{3, 22, 3})); }, {"expected (T > 15, 22, 3)", "[3, 22, 3]"});
+}
+
 TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
   const auto& firsts = sequential_first_families();
   const auto& seconds = sequential_second_families();
   EXPECT_EQ(std::count(seconds.begin(), seconds.end(), "stand_up"), 0);
-  EXPECT_EQ(std::count(firsts.begin(), firsts.end(), "walk"), 0) << "a walk stops mid-stride";
-  std::set<std::string> pairs;
+  EXPECT_EQ(std::count(firsts.begin(), firsts.end(), "sit_down"), 0) << "ends seated";
+  for (const char* loco : {"walk", "jog", "run", "walk_backwards", "side_step", "walk_circle"})
+    EXPECT_EQ(std::count(firsts.begin(), firsts.end(), loco), 1) << loco << ": a locomotion that stops leads on";
+  std::set<std::string> pairs, locomotion_firsts;
   for (int64_t i = 0; i < 24; ++i) {
     SCOPED_TRACE(i);
     const SequentialClip c = generate_sequential_clip(4, i);
@@ -480,6 +502,13 @@ TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
     EXPECT_EQ(std::count(seconds.begin(), seconds.end(), c.second.family), 1);
     EXPECT_NE(c.first.family, c.second.family);
     pairs.insert(c.first.family + "+" + c.second.family);
+    // The first action has come to rest before the cross-fade: its root stands still over the 5
+    // frames before it (a jog would move 0.6 m).
+    const float* r0 = c.joints.data() + (c.switch_frame - 5) * kJoints * 3;
+    const float* r1 = c.joints.data() + c.switch_frame * kJoints * 3;
+    EXPECT_LT(std::hypot(r1[0] - r0[0], r1[2] - r0[2]), 5 * kRestSpeed / kFps + 1e-5);
+    for (const char* loco : {"walk", "jog", "run", "walk_backwards", "side_step", "walk_circle"})
+      if (c.first.family == loco) locomotion_firsts.insert(loco);
     const int64_t T = c.joints.size(0);
     EXPECT_LE(T, kMaxFrames);
     EXPECT_GE(c.switch_frame, 40 - kSequentialBlend);
@@ -496,6 +525,7 @@ TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
     }
   }
   EXPECT_GE(pairs.size(), 20u) << "the pairs vary";
+  EXPECT_GE(locomotion_firsts.size(), 2u) << "locomotion leads into other actions";
   const SequentialClip a = generate_sequential_clip(4, 3), b = generate_sequential_clip(4, 3);
   EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
 }
