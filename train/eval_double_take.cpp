@@ -36,15 +36,21 @@ struct TransitionScores {
   }
 };
 
-// Accuracy of the sequences' end intervals and of their middle ones (rows are sequence-major).
+// Accuracy of the sequences' end intervals and of their middle ones (rows are sequence-major), and
+// the middle ones by family.
 void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int64_t>& labels, int64_t intervals,
-                    MethodScores& m) {
+                    const std::vector<std::string>& classes, MethodScores& m) {
   int64_t ends = 0, ends_right = 0, middle = 0, middle_right = 0;
   for (size_t i = 0; i < labels.size(); ++i) {
     const int64_t k = static_cast<int64_t>(i) % intervals;
     const bool right = predicted[i] == labels[i];
-    if (k == 0 || k == intervals - 1) ++ends, ends_right += right;
-    else ++middle, middle_right += right;
+    if (k == 0 || k == intervals - 1) {
+      ++ends, ends_right += right;
+    } else {
+      ++middle, middle_right += right;
+      auto& f = m.middle_by_family[classes[static_cast<size_t>(labels[i])]];
+      f.first += right, ++f.second;
+    }
   }
   m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
   m.accuracy_middle = middle ? static_cast<double>(middle_right) / static_cast<double>(middle) : 0.0;
@@ -86,7 +92,7 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   std::vector<int64_t> real_predicted;
   r.real.intervals = score_set(evaluator, prompts.features, prompts.lengths, labels, ref_embedding, opt.diversity_pairs,
                                opt.dt.seed + 1, &real_predicted);
-  split_accuracy(real_predicted, labels, opt.intervals, r.real);
+  split_accuracy(real_predicted, labels, opt.intervals, evaluator.classes(), r.real);
   {
     TransitionScores ts;
     const Tensor joints = data::recover_from_ric(prompts.features);  // (P, T, 22, 3)
@@ -158,7 +164,7 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
     std::vector<int64_t> predicted;
     ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1,
                              &predicted);
-    split_accuracy(predicted, labels, opt.intervals, ms);
+    split_accuracy(predicted, labels, opt.intervals, evaluator.classes(), ms);
     ts.finish(ms);
     r.methods.push_back(ms);
   }
@@ -181,9 +187,17 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
                                            {"foot_skating", m.transition_skating}}},
                           {"sampling_seconds", m.seconds}};
   };
+  auto by_family = [](const MethodScores& m) {
+    nlohmann::json f = nlohmann::json::object();
+    for (const auto& [name, rc] : m.middle_by_family) f[name] = {{"right", rc.first}, {"count", rc.second}};
+    return f;
+  };
   nlohmann::json j = {{"settings", settings}, {"real", one(real)}, {"methods", nlohmann::json::array()},
                       {"gates", gates_json(gates)}};
-  for (const auto& m : methods) j["methods"].push_back(one(m));
+  for (const auto& m : methods) {
+    j["methods"].push_back(one(m));
+    j["methods"].back()["intervals"]["middle_by_family"] = by_family(m);
+  }
   return j;
 }
 
@@ -204,6 +218,30 @@ std::string DoubleTakeEvalResult::table() const {
                 static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
                 static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
   t += b;
+  // Middle intervals by family, where any method misses one.
+  std::string fam;
+  if (!methods.empty())
+    for (const auto& [name, rc] : methods[0].middle_by_family) {
+      bool missed = false;
+      for (const auto& m : methods) {
+        const auto it = m.middle_by_family.find(name);
+        missed |= it != m.middle_by_family.end() && it->second.first < it->second.second;
+      }
+      if (!missed) continue;
+      fam += "  " + name + ":";
+      for (const auto& m : methods) {
+        const auto it = m.middle_by_family.find(name);
+        const auto rc = it == m.middle_by_family.end() ? std::pair<int64_t, int64_t>{0, 0} : it->second;
+        std::snprintf(b, sizeof b, " %lld/%lld", static_cast<long long>(rc.first), static_cast<long long>(rc.second));
+        fam += b;
+      }
+      fam += "\n";
+    }
+  if (!fam.empty()) {
+    t += "middle intervals right / count by family, where any method misses (";
+    for (size_t i = 0; i < methods.size(); ++i) t += (i ? ", " : "") + methods[i].method;
+    t += "):\n" + fam;
+  }
   return t + gates_table(gates);
 }
 

@@ -13,11 +13,13 @@
 // peak jerk and area under jerk (data/metrics.h, max over joints) and the foot skating ratio,
 // averaged over transitions. The real row gives the same numbers for the prompts' own motions and
 // for random windows of the same length inside real clips.
+// The table ends with the middle intervals' accuracy by family, for the families any method misses.
 // Gates (issue 6): double_take's mean peak jerk at most half of naive's, and its interval accuracy
 // at most 5 points below naive's.
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -47,6 +49,8 @@ struct MethodScores {
   // Accuracy of the first and last interval of each sequence (one handshake each) and of the
   // others (two handshakes): where the first take's cross-fade costs accuracy, it shows here.
   double accuracy_ends = 0, accuracy_middle = 0;
+  // The middle intervals by their prompt's family: (right, count), to see which actions lose.
+  std::map<std::string, std::pair<int64_t, int64_t>> middle_by_family;
   int64_t transitions = 0;
   double peak_jerk = 0, area_under_jerk = 0, transition_skating = 0;  // transition means
   double seconds = 0;   // sampling wall time

@@ -159,6 +159,15 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
     EXPECT_GT(m.area_under_jerk, 0.0);
     // 4 end intervals (one handshake) and 2 middle ones (two) make up the overall accuracy.
     EXPECT_NEAR(m.intervals.accuracy, (4 * m.accuracy_ends + 2 * m.accuracy_middle) / 6, 1e-12) << m.method;
+    // The middle intervals by family add up to the 2 middle intervals and their accuracy.
+    int64_t right = 0, count = 0;
+    for (const auto& [name, rc] : m.middle_by_family) {
+      EXPECT_NO_THROW(ev.class_index(name)) << name;
+      EXPECT_LE(rc.first, rc.second);
+      right += rc.first, count += rc.second;
+    }
+    EXPECT_EQ(count, 2) << m.method;
+    EXPECT_NEAR(static_cast<double>(right) / 2, m.accuracy_middle, 1e-12) << m.method;
   }
   EXPECT_NEAR(r.real.intervals.accuracy, (4 * r.real.accuracy_ends + 2 * r.real.accuracy_middle) / 6, 1e-12);
   EXPECT_EQ(r.real.intervals.count, 6);
@@ -169,6 +178,7 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   EXPECT_DOUBLE_EQ(r.gates[0].limit, 0.5 * r.methods[0].peak_jerk);
   EXPECT_DOUBLE_EQ(r.gates[1].limit, r.methods[0].intervals.accuracy - 0.05);
   EXPECT_EQ(r.to_json()["methods"].size(), 3u);
+  EXPECT_TRUE(r.to_json()["methods"][2]["intervals"]["middle_by_family"].is_object());
   EXPECT_NE(r.table().find("first_take"), std::string::npos);
   EXPECT_EQ(r.to_json()["settings"]["soft_mask"], "code");
   EXPECT_EQ(r.to_json()["settings"]["intervals"], 3);
