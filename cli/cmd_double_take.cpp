@@ -34,7 +34,7 @@ void add_double_take(CLI::App& app) {
     infer::DoubleTakeOptions d;
     std::vector<std::string> texts;
     std::vector<double> seconds;
-    std::string prompts, mask = "code", model = default_model_path();
+    std::string prompts, mask = "code", model = default_double_take_model_path();
     bool first_only = false, second_only = false;
     MotionOutputs out;
   };
@@ -57,7 +57,9 @@ void add_double_take(CLI::App& app) {
   cmd->add_option("--max-rows", o->d.max_rows, "Rows per network forward, bounding memory (0: all; the result is "
                                                "the same)")
       ->capture_default_str();
-  cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
+  cmd->add_option("--model", o->model, "Prior checkpoint (.h5); the default is the built-in prior continued on "
+                                       "two-action clips")
+      ->capture_default_str();
   add_output_options(cmd, o->out);
   add_clip_option(cmd);
   cmd->callback([o] {

@@ -105,6 +105,7 @@ void add_eval(CLI::App& app) {
     std::string mask = "code";
   };
   auto d = std::make_shared<DtOpts>();
+  d->f.model = default_double_take_model_path();  // as double-take's
   auto* dt = eval->add_subcommand("doubletake", "Compare naive concatenation, the first take and DoubleTake on test "
                                                 "prompts packed into long sequences: interval accuracy and FID, "
                                                 "transition jerk and foot skating");

@@ -17,6 +17,9 @@
 namespace pm::cli {
 
 std::string default_model_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/prior.h5"; }
+std::string default_double_take_model_path() {
+  return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/prior_doubletake.h5";
+}
 std::string default_evaluator_path() { return std::string(PRIORMDM_SOURCE_DIR) + "/data/models/evaluator.h5"; }
 
 namespace {
@@ -33,7 +36,9 @@ const std::string& clip_option() { return g_clip; }
 std::unique_ptr<nn::Mdm> load_prior(const std::string& path) {
   if (!std::filesystem::exists(path))
     throw Error("no model at " + path +
-                (path == default_model_path() ? " (the built-in prior is missing from this checkout)" : ""));
+                (path == default_model_path() || path == default_double_take_model_path()
+                     ? " (a built-in model is missing from this checkout)"
+                     : ""));
   std::unique_ptr<nn::Mdm> model = nn::load_mdm(path);
   nn::attach_clip(*model, g_clip);
   model->eval();

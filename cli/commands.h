@@ -31,6 +31,9 @@ void add_control(CLI::App& app);  // also `trajectory`
 
 // Where the built-in prior and the evaluator's classifier are shipped, in the source tree.
 std::string default_model_path();
+// DoubleTake's default: the built-in prior continued on a corpus with two-action clips (README,
+// 'DoubleTake on the built-in prior'), as the original runs DoubleTake on its own BABEL model.
+std::string default_double_take_model_path();
 std::string default_evaluator_path();
 // The built-in ComMDM blocks: data/models/commdm_<mode>.h5, mode text or prefix.
 std::string default_commdm_path(const std::string& mode);

@@ -48,8 +48,10 @@ void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int
       ++ends, ends_right += right;
     } else {
       ++middle, middle_right += right;
-      auto& f = m.middle_by_family[classes[static_cast<size_t>(labels[i])]];
+      const std::string& family = classes[static_cast<size_t>(labels[i])];
+      auto& f = m.middle_by_family[family];
       f.first += right, ++f.second;
+      if (!right) ++m.middle_mistakes[family][classes[static_cast<size_t>(predicted[i])]];
     }
   }
   m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
@@ -189,7 +191,12 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
   };
   auto by_family = [](const MethodScores& m) {
     nlohmann::json f = nlohmann::json::object();
-    for (const auto& [name, rc] : m.middle_by_family) f[name] = {{"right", rc.first}, {"count", rc.second}};
+    for (const auto& [name, rc] : m.middle_by_family) {
+      f[name] = {{"right", rc.first}, {"count", rc.second}, {"mistaken_for", nlohmann::json::object()}};
+      const auto it = m.middle_mistakes.find(name);
+      if (it != m.middle_mistakes.end())
+        for (const auto& [pred, n] : it->second) f[name]["mistaken_for"][pred] = n;
+    }
     return f;
   };
   nlohmann::json j = {{"settings", settings}, {"real", one(real)}, {"methods", nlohmann::json::array()},
@@ -234,6 +241,13 @@ std::string DoubleTakeEvalResult::table() const {
         const auto rc = it == m.middle_by_family.end() ? std::pair<int64_t, int64_t>{0, 0} : it->second;
         std::snprintf(b, sizeof b, " %lld/%lld", static_cast<long long>(rc.first), static_cast<long long>(rc.second));
         fam += b;
+      }
+      // What the last method (DoubleTake) made of them.
+      const auto it = methods.back().middle_mistakes.find(name);
+      if (it != methods.back().middle_mistakes.end()) {
+        fam += "  (" + methods.back().method + " mistaken for";
+        for (const auto& [pred, n] : it->second) fam += " " + pred + " " + std::to_string(n);
+        fam += ")";
       }
       fam += "\n";
     }

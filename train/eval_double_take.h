@@ -51,6 +51,7 @@ struct MethodScores {
   double accuracy_ends = 0, accuracy_middle = 0;
   // The middle intervals by their prompt's family: (right, count), to see which actions lose.
   std::map<std::string, std::pair<int64_t, int64_t>> middle_by_family;
+  std::map<std::string, std::map<std::string, int64_t>> middle_mistakes;  // family -> predicted -> count
   int64_t transitions = 0;
   double peak_jerk = 0, area_under_jerk = 0, transition_skating = 0;  // transition means
   double seconds = 0;   // sampling wall time

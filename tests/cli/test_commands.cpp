@@ -10,6 +10,8 @@
 #include "data/bvh.h"
 #include "data/motion_file.h"
 #include "data/npy.h"
+#include "nn/checkpoint.h"
+#include "nn/mdm.h"
 #include "support/synthetic_motion.h"
 #include "tensor/kernels/gemm_bf16.h"
 #include "support/run_cli.h"
@@ -95,6 +97,36 @@ TEST_F(Cli, PrecisionChoosesTheSamplersLinearLayers) {
     ref = std::max(ref, static_cast<double>(std::abs(a.features.data()[i])));
   }
   EXPECT_LT(err / ref, 0.05);
+}
+
+// double-take and eval doubletake default to the built-in DoubleTake prior: the built-in prior's
+// architecture, text encoder and statistics, continued on two-action clips (other weights).
+TEST_F(Cli, DoubleTakeDefaultsToTheBuiltInDoubleTakePrior) {
+  const std::string models = std::string(PM_SOURCE_DIR) + "/data/models/";
+  const auto prior = nn::load_mdm(models + "prior.h5"), dt = nn::load_mdm(models + "prior_doubletake.h5");
+  nlohmann::json a = prior->config.to_json(), b = dt->config.to_json();
+  // Everything but the training record: layers, widths, schedule, text encoder, Mean/Std, steps.
+  ASSERT_TRUE(a.contains("normalization") && a.contains("text_encoder"));
+  EXPECT_NE(a.at("train"), b.at("train"));
+  for (nlohmann::json* j : {&a, &b}) j->erase("train");
+  EXPECT_EQ(a, b);
+  const nn::Checkpoint pc = nn::load_checkpoint(models + "prior.h5"), dc = nn::load_checkpoint(models + "prior_doubletake.h5");
+  EXPECT_GT(dc.step, pc.step) << "continued from the built-in prior";
+  EXPECT_NE(pc.state_dict.begin()->second.to_vector(), dc.state_dict.begin()->second.to_vector());
+  std::string out;
+  for (const char* cmd : {"double-take --help", "eval doubletake --help"}) {
+    ASSERT_EQ(run(cmd, out), 0) << out;
+    EXPECT_NE(out.find("prior_doubletake.h5"), std::string::npos) << cmd << ": " << out;
+  }
+  ASSERT_EQ(run("generate --help", out), 0) << out;
+  EXPECT_EQ(out.find("prior_doubletake.h5"), std::string::npos) << out;
+  const std::string gen = "double-take --text 'a person walks' --seconds 4 --text 'a person waves' --steps 2 --out ";
+  ASSERT_EQ(run(gen + path("dt_default.h5"), out), 0) << out;
+  ASSERT_EQ(run(gen + path("dt_explicit.h5") + " --model " + models + "prior_doubletake.h5", out), 0) << out;
+  ASSERT_EQ(run(gen + path("dt_prior.h5") + " --model " + models + "prior.h5", out), 0) << out;
+  const auto features = [&](const char* f) { return data::read_motion_file(path(f)).features.to_vector(); };
+  EXPECT_EQ(features("dt_default.h5"), features("dt_explicit.h5"));
+  EXPECT_NE(features("dt_default.h5"), features("dt_prior.h5"));
 }
 
 TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {

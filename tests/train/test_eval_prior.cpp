@@ -167,6 +167,13 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
       right += rc.first, count += rc.second;
     }
     EXPECT_EQ(count, 2) << m.method;
+    int64_t mistakes = 0;
+    for (const auto& [name, preds] : m.middle_mistakes)
+      for (const auto& [pred, n] : preds) {
+        EXPECT_NE(name, pred);
+        mistakes += n;
+      }
+    EXPECT_EQ(mistakes, count - right) << m.method;
     EXPECT_NEAR(static_cast<double>(right) / 2, m.accuracy_middle, 1e-12) << m.method;
   }
   EXPECT_NEAR(r.real.intervals.accuracy, (4 * r.real.accuracy_ends + 2 * r.real.accuracy_middle) / 6, 1e-12);
