@@ -6,7 +6,7 @@
 # stopped at any point and run again to continue. Packs the results into --models (data/models/).
 #
 #   bash tools/retrain_on_prior.sh [--prior data/models/prior.h5] [--corpus /tmp/corpus]
-#        [--two /tmp/two] [--work /tmp/retrain] [--control-steps 1200] [--commdm-steps 2000]
+#        [--two /tmp/two] [--work /tmp/retrain] [--control-steps 1200] [--control-ema 0] [--commdm-steps 2000]
 #        [--only control|commdm] [--masks root_horizontal,left_wrist,...] [--modes prefix,text]
 #        [--models data/models]
 #
@@ -14,11 +14,14 @@
 # packed model that is already in --models is not checked, only overwritten).
 #
 # The settings are those the shipped models were made with (README: 'Joint control and
-# DiffusionBlending on the built-in prior' and 'ComMDM on the built-in prior').
+# DiffusionBlending on the built-in prior' and 'ComMDM on the built-in prior'), in three calls:
+#   --only control --masks root_horizontal,left_wrist --control-ema 0.999      (1,200 steps)
+#   --only control --masks right_wrist,left_foot,right_foot --control-steps 800
+#   --only commdm
 set -euo pipefail
 cd "$(dirname "$0")/.."
 prior=data/models/prior.h5 corpus=/tmp/corpus two=/tmp/two work=/tmp/retrain
-control_steps=1200 commdm_steps=2000 only="" models=data/models
+control_steps=1200 control_ema=0 commdm_steps=2000 only="" models=data/models
 masks=root_horizontal,left_wrist,right_wrist,left_foot,right_foot modes=prefix,text
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -27,6 +30,7 @@ while [ $# -gt 0 ]; do
     --two) two=$2; shift 2 ;;
     --work) work=$2; shift 2 ;;
     --control-steps) control_steps=$2; shift 2 ;;
+    --control-ema) control_ema=$2; shift 2 ;;
     --commdm-steps) commdm_steps=$2; shift 2 ;;
     --only) only=$2; shift 2 ;;
     --models) models=$2; shift 2 ;;
@@ -49,7 +53,7 @@ if [ -z "$only" ] || [ "$only" = control ]; then
   for mask in ${masks//,/ }; do
     out="$work/control_$mask.h5"
     "$bin" train control --prior "$prior" --mask "$mask" --data "$corpus" --out "$out" --steps "$control_steps" \
-      --batch 32 --lr 1e-4 --save-every 100 --seed 0 $(resume_flag "$out")
+      --batch 32 --lr 1e-4 --save-every 100 --seed 0 --ema "$control_ema" $(resume_flag "$out")
     "$bin" pack --drop-pe --sampling-steps 100 "$out" "$models/control_$mask.h5"
   done
 fi
