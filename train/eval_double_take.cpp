@@ -48,10 +48,9 @@ void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int
       ++ends, ends_right += right;
     } else {
       ++middle, middle_right += right;
-      const std::string& family = classes[static_cast<size_t>(labels[i])];
-      auto& f = m.middle_by_family[family];
-      f.first += right, ++f.second;
-      if (!right) ++m.middle_mistakes[family][classes[static_cast<size_t>(predicted[i])]];
+      MethodScores::FamilyScore& f = m.middle_by_family[classes[static_cast<size_t>(labels[i])]];
+      ++f.count;
+      if (!right) ++f.mistaken_for[classes[static_cast<size_t>(predicted[i])]];
     }
   }
   m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
@@ -191,12 +190,8 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
   };
   auto by_family = [](const MethodScores& m) {
     nlohmann::json f = nlohmann::json::object();
-    for (const auto& [name, rc] : m.middle_by_family) {
-      f[name] = {{"right", rc.first}, {"count", rc.second}, {"mistaken_for", nlohmann::json::object()}};
-      const auto it = m.middle_mistakes.find(name);
-      if (it != m.middle_mistakes.end())
-        for (const auto& [pred, n] : it->second) f[name]["mistaken_for"][pred] = n;
-    }
+    for (const auto& [name, fs] : m.middle_by_family)
+      f[name] = {{"right", fs.right()}, {"count", fs.count}, {"mistaken_for", nlohmann::json(fs.mistaken_for)}};
     return f;
   };
   nlohmann::json j = {{"settings", settings}, {"real", one(real)}, {"methods", nlohmann::json::array()},
@@ -225,28 +220,25 @@ std::string DoubleTakeEvalResult::table() const {
                 static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
                 static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
   t += b;
-  // Middle intervals by family, where any method misses one.
+  // Middle intervals by family, where any method misses one. Every method scores the same prompts,
+  // so they share the families.
   std::string fam;
   if (!methods.empty())
-    for (const auto& [name, rc] : methods[0].middle_by_family) {
+    for (const auto& [name, first] : methods[0].middle_by_family) {
       bool missed = false;
-      for (const auto& m : methods) {
-        const auto it = m.middle_by_family.find(name);
-        missed |= it != m.middle_by_family.end() && it->second.first < it->second.second;
-      }
+      for (const auto& m : methods) missed |= !m.middle_by_family.at(name).mistaken_for.empty();
       if (!missed) continue;
       fam += "  " + name + ":";
       for (const auto& m : methods) {
-        const auto it = m.middle_by_family.find(name);
-        const auto rc = it == m.middle_by_family.end() ? std::pair<int64_t, int64_t>{0, 0} : it->second;
-        std::snprintf(b, sizeof b, " %lld/%lld", static_cast<long long>(rc.first), static_cast<long long>(rc.second));
+        const MethodScores::FamilyScore& fs = m.middle_by_family.at(name);
+        std::snprintf(b, sizeof b, " %lld/%lld", static_cast<long long>(fs.right()), static_cast<long long>(fs.count));
         fam += b;
       }
       // What the last method (DoubleTake) made of them.
-      const auto it = methods.back().middle_mistakes.find(name);
-      if (it != methods.back().middle_mistakes.end()) {
+      const MethodScores::FamilyScore& last = methods.back().middle_by_family.at(name);
+      if (!last.mistaken_for.empty()) {
         fam += "  (" + methods.back().method + " mistaken for";
-        for (const auto& [pred, n] : it->second) fam += " " + pred + " " + std::to_string(n);
+        for (const auto& [pred, n] : last.mistaken_for) fam += " " + pred + " " + std::to_string(n);
         fam += ")";
       }
       fam += "\n";

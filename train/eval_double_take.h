@@ -49,9 +49,17 @@ struct MethodScores {
   // Accuracy of the first and last interval of each sequence (one handshake each) and of the
   // others (two handshakes): where the first take's cross-fade costs accuracy, it shows here.
   double accuracy_ends = 0, accuracy_middle = 0;
-  // The middle intervals by their prompt's family: (right, count), to see which actions lose.
-  std::map<std::string, std::pair<int64_t, int64_t>> middle_by_family;
-  std::map<std::string, std::map<std::string, int64_t>> middle_mistakes;  // family -> predicted -> count
+  // The middle intervals by their prompt's family, to see which actions lose and to what.
+  struct FamilyScore {
+    int64_t count = 0;
+    std::map<std::string, int64_t> mistaken_for;  // predicted family -> intervals
+    int64_t right() const {
+      int64_t wrong = 0;
+      for (const auto& [name, n] : mistaken_for) wrong += n;
+      return count - wrong;
+    }
+  };
+  std::map<std::string, FamilyScore> middle_by_family;
   int64_t transitions = 0;
   double peak_jerk = 0, area_under_jerk = 0, transition_skating = 0;  // transition means
   double seconds = 0;   // sampling wall time

@@ -488,11 +488,12 @@ TEST(Synth, EndsAtRestTellsAStoppedWalkFromOneThatKeepsGoing) {
 }
 
 TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
+  const char* const locomotion[] = {"walk", "jog", "run", "walk_backwards", "side_step", "walk_circle"};
   const auto& firsts = sequential_first_families();
   const auto& seconds = sequential_second_families();
   EXPECT_EQ(std::count(seconds.begin(), seconds.end(), "stand_up"), 0);
   EXPECT_EQ(std::count(firsts.begin(), firsts.end(), "sit_down"), 0) << "ends seated";
-  for (const char* loco : {"walk", "jog", "run", "walk_backwards", "side_step", "walk_circle"})
+  for (const char* loco : locomotion)
     EXPECT_EQ(std::count(firsts.begin(), firsts.end(), loco), 1) << loco << ": a locomotion that stops leads on";
   std::set<std::string> pairs, locomotion_firsts;
   for (int64_t i = 0; i < 24; ++i) {
@@ -507,7 +508,7 @@ TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
     const float* r0 = c.joints.data() + (c.switch_frame - 5) * kJoints * 3;
     const float* r1 = c.joints.data() + c.switch_frame * kJoints * 3;
     EXPECT_LT(std::hypot(r1[0] - r0[0], r1[2] - r0[2]), 5 * kRestSpeed / kFps + 1e-5);
-    for (const char* loco : {"walk", "jog", "run", "walk_backwards", "side_step", "walk_circle"})
+    for (const char* loco : locomotion)
       if (c.first.family == loco) locomotion_firsts.insert(loco);
     const int64_t T = c.joints.size(0);
     EXPECT_LE(T, kMaxFrames);

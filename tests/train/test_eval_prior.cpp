@@ -161,19 +161,16 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
     EXPECT_NEAR(m.intervals.accuracy, (4 * m.accuracy_ends + 2 * m.accuracy_middle) / 6, 1e-12) << m.method;
     // The middle intervals by family add up to the 2 middle intervals and their accuracy.
     int64_t right = 0, count = 0;
-    for (const auto& [name, rc] : m.middle_by_family) {
+    for (const auto& [name, fs] : m.middle_by_family) {
       EXPECT_NO_THROW(ev.class_index(name)) << name;
-      EXPECT_LE(rc.first, rc.second);
-      right += rc.first, count += rc.second;
+      for (const auto& [pred, n] : fs.mistaken_for) {
+        EXPECT_NE(name, pred);
+        EXPECT_NO_THROW(ev.class_index(pred)) << pred;
+      }
+      EXPECT_GE(fs.right(), 0);
+      right += fs.right(), count += fs.count;
     }
     EXPECT_EQ(count, 2) << m.method;
-    int64_t mistakes = 0;
-    for (const auto& [name, preds] : m.middle_mistakes)
-      for (const auto& [pred, n] : preds) {
-        EXPECT_NE(name, pred);
-        mistakes += n;
-      }
-    EXPECT_EQ(mistakes, count - right) << m.method;
     EXPECT_NEAR(static_cast<double>(right) / 2, m.accuracy_middle, 1e-12) << m.method;
   }
   EXPECT_NEAR(r.real.intervals.accuracy, (4 * r.real.accuracy_ends + 2 * r.real.accuracy_middle) / 6, 1e-12);
