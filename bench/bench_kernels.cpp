@@ -35,7 +35,7 @@ std::string gemm_label(const char* what, int64_t M, int64_t K, int64_t N) {
 
 // Checks `samples` entries of C (all of them when samples ≥ M·N) against a double dot product,
 // relative to Σ|a||b| (the scale float rounding acts on; see tests/tensor/test_gemm.cpp).
-void gemm_check(bool trans_b, int64_t M, int64_t N, int64_t K, const float* A, const float* B, const float* C,
+void gemm_check(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, const float* A, const float* B, const float* C,
                 int64_t samples, const std::string& what) {
   const bool all = samples >= M * N;
   pm::Generator g(99);
@@ -45,7 +45,7 @@ void gemm_check(bool trans_b, int64_t M, int64_t N, int64_t K, const float* A, c
     const int64_t i = idx / N, j = idx % N;
     double dot = 0.0, scale = 1e-30;
     for (int64_t k = 0; k < K; ++k) {
-      const double p = static_cast<double>(A[i * K + k]) * (trans_b ? B[j * K + k] : B[k * N + j]);
+      const double p = static_cast<double>(trans_a ? A[k * M + i] : A[i * K + k]) * (trans_b ? B[j * K + k] : B[k * N + j]);
       dot += p;
       scale += std::abs(p);
     }
@@ -55,22 +55,22 @@ void gemm_check(bool trans_b, int64_t M, int64_t N, int64_t K, const float* A, c
   PM_CHECK(worst <= 1e-5, what, ": result check failed before timing: relative error ", worst);
 }
 
-void run_sgemm_bench(benchmark::State& state, bool trans_b) {
+void run_sgemm_bench(benchmark::State& state, bool trans_a, bool trans_b) {
   const int64_t M = state.range(0), K = state.range(1), N = state.range(2);
   const std::vector<float> a = gemm_randn(M * K, 1), b = gemm_randn(K * N, 2);
   std::vector<float> c(static_cast<size_t>(M * N));
-  const int64_t ldb = trans_b ? K : N;
+  const int64_t lda = trans_a ? M : K, ldb = trans_b ? K : N;
   try {
-    pm::kernels::sgemm(false, trans_b, M, N, K, 1.0f, a.data(), K, b.data(), ldb, 0.0f, c.data(), N);
-    // The full check for the layer shapes; a sample of 2000 entries for the 12608-row one.
-    gemm_check(trans_b, M, N, K, a.data(), b.data(), c.data(), M * N <= 2'000'000 ? M * N : 2000,
+    pm::kernels::sgemm(trans_a, trans_b, M, N, K, 1.0f, a.data(), lda, b.data(), ldb, 0.0f, c.data(), N);
+    // The full check for the layer shapes; a sample of 2000 entries for the 12608-row ones.
+    gemm_check(trans_a, trans_b, M, N, K, a.data(), b.data(), c.data(), M * N * K <= 1'100'000'000 ? M * N : 2000,
                gemm_label("sgemm", M, K, N));
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
     return;
   }
   for (auto _ : state) {
-    pm::kernels::sgemm(false, trans_b, M, N, K, 1.0f, a.data(), K, b.data(), ldb, 0.0f, c.data(), N);
+    pm::kernels::sgemm(trans_a, trans_b, M, N, K, 1.0f, a.data(), lda, b.data(), ldb, 0.0f, c.data(), N);
     benchmark::DoNotOptimize(c.data());
     benchmark::ClobberMemory();
   }
@@ -79,8 +79,11 @@ void run_sgemm_bench(benchmark::State& state, bool trans_b) {
                                                  benchmark::Counter::kIsIterationInvariantRate);
 }
 
-void BM_sgemm(benchmark::State& state) { run_sgemm_bench(state, true); }
-void BM_sgemm_nn(benchmark::State& state) { run_sgemm_bench(state, false); }
+void BM_sgemm(benchmark::State& state) { run_sgemm_bench(state, false, true); }
+void BM_sgemm_nn(benchmark::State& state) { run_sgemm_bench(state, false, false); }
+// A linear layer's weight gradient in training, dW (out, in) = dYᵀ (out, rows) · X (rows, in):
+// the reduction runs over the batch's 12,608 rows, and op(A) is read transposed.
+void BM_sgemm_tn(benchmark::State& state) { run_sgemm_bench(state, true, false); }
 
 void gemm_shapes(benchmark::internal::Benchmark* b) {
   b->ArgNames({"M", "K", "N"});
@@ -91,6 +94,12 @@ void gemm_shapes(benchmark::internal::Benchmark* b) {
 }
 BENCHMARK(BM_sgemm)->Apply(gemm_shapes);
 BENCHMARK(BM_sgemm_nn)->Apply(gemm_shapes);
+BENCHMARK(BM_sgemm_tn)
+    ->ArgNames({"M", "K", "N"})
+    ->Args({1024, 12608, 512})  // the first feed-forward layer's weight gradient at batch 64
+    ->Args({512, 12608, 1024})  // the second's
+    ->UseRealTime()
+    ->Unit(benchmark::kMicrosecond);
 
 // The bf16 inference GEMM (AVX512-BF16; weight packed once, outside the timing), x · Wᵀ. Checked
 // against the fp32 product: bf16 operands put it about 0.3 % off normwise; a bug is O(1).
@@ -135,7 +144,7 @@ void BM_sgemm_batched(benchmark::State& state) {
   try {
     run();
     for (int64_t i = 0; i < batch; ++i)
-      gemm_check(true, M, N, K, q.data() + i * M * K, k.data() + i * N * K, s.data() + i * M * N, M * N,
+      gemm_check(false, true, M, N, K, q.data() + i * M * K, k.data() + i * N * K, s.data() + i * M * N, M * N,
                  gemm_label("sgemm_batched", M, K, N));
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());

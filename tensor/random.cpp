@@ -4,6 +4,10 @@
 
 #include <cmath>
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "tensor/parallel.h"
 
 namespace pm {
@@ -33,13 +37,61 @@ inline float to_unit_open0(uint32_t w) { return (static_cast<float>(w >> 8) + 1.
 // A uniform float in [0, 1).
 inline float to_unit(uint32_t w) { return static_cast<float>(w >> 8) * (1.0f / 16777216.0f); }
 
+#if defined(__AVX512F__)
+constexpr int64_t kLanes = 16;
+// Philox-4x32-10 on 16 consecutive counters (first .. first+15, counter_hi 0) at once: the same
+// words as philox4x32, bit for bit (tests/tensor/test_random.cpp). w[j][i] is word j of counter i.
+void philox16(uint64_t first, uint64_t key, uint32_t (&w)[4][kLanes]) {
+  const __m512i lanes = _mm512_set_epi64(7, 6, 5, 4, 3, 2, 1, 0);
+  // The 64-bit counters of lanes 0..7 and 8..15, split into their low and high words.
+  const __m512i lo64 = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(first)), lanes);
+  const __m512i hi64 = _mm512_add_epi64(lo64, _mm512_set1_epi64(8));
+  const __m512i idx_lo = _mm512_set_epi32(30, 28, 26, 24, 22, 20, 18, 16, 14, 12, 10, 8, 6, 4, 2, 0);
+  const __m512i idx_hi = _mm512_set_epi32(31, 29, 27, 25, 23, 21, 19, 17, 15, 13, 11, 9, 7, 5, 3, 1);
+  __m512i c0 = _mm512_permutex2var_epi32(lo64, idx_lo, hi64), c1 = _mm512_permutex2var_epi32(lo64, idx_hi, hi64);
+  __m512i c2 = _mm512_setzero_si512(), c3 = _mm512_setzero_si512();
+  uint32_t k0 = static_cast<uint32_t>(key), k1 = static_cast<uint32_t>(key >> 32);
+  const __m512i m0 = _mm512_set1_epi32(static_cast<int>(0xD2511F53u)), m1 = _mm512_set1_epi32(static_cast<int>(0xCD9E8D57u));
+  // The high 32 bits of a·m per lane: even lanes from one 32×32→64 multiply, odd from another.
+  auto mulhi = [](__m512i a, __m512i m) {
+    const __m512i even = _mm512_srli_epi64(_mm512_mul_epu32(a, m), 32);
+    const __m512i odd = _mm512_mul_epu32(_mm512_srli_epi64(a, 32), m);
+    return _mm512_mask_blend_epi32(0xAAAA, even, odd);
+  };
+  for (int round = 0; round < 10; ++round) {
+    const __m512i h0 = mulhi(c0, m0), h1 = mulhi(c2, m1);
+    const __m512i n0 = _mm512_xor_si512(_mm512_xor_si512(h1, c1), _mm512_set1_epi32(static_cast<int>(k0)));
+    const __m512i n2 = _mm512_xor_si512(_mm512_xor_si512(h0, c3), _mm512_set1_epi32(static_cast<int>(k1)));
+    c1 = _mm512_mullo_epi32(c2, m1);
+    c3 = _mm512_mullo_epi32(c0, m0);
+    c0 = n0;
+    c2 = n2;
+    k0 += 0x9E3779B9u;
+    k1 += 0xBB67AE85u;
+  }
+  _mm512_storeu_si512(w[0], c0);
+  _mm512_storeu_si512(w[1], c1);
+  _mm512_storeu_si512(w[2], c2);
+  _mm512_storeu_si512(w[3], c3);
+}
+#endif
+
 // Calls f(counter_index, words) for each counter covering n values; value i uses word i % 4 of
-// counter i / 4. Parallel over counters: each counter's words depend only on its index.
+// counter i / 4. Parallel over counters: each counter's words depend only on its index. With
+// AVX-512, 16 counters at a time (the scalar block was 5 % of a training step, for its dropout).
 template <class F>
 void for_counters(uint64_t first, uint64_t key, int64_t n, F&& f) {
   const int64_t counters = (n + 3) / 4;
   parallel_for(counters, 4096, [&](int64_t lo, int64_t hi) {
-    for (int64_t c = lo; c < hi; ++c) f(c, philox4x32(first + static_cast<uint64_t>(c), 0, key));
+    int64_t c = lo;
+#if defined(__AVX512F__)
+    uint32_t w[4][kLanes];
+    for (; c + kLanes <= hi; c += kLanes) {
+      philox16(first + static_cast<uint64_t>(c), key, w);
+      for (int64_t i = 0; i < kLanes; ++i) f(c + i, std::array<uint32_t, 4>{w[0][i], w[1][i], w[2][i], w[3][i]});
+    }
+#endif
+    for (; c < hi; ++c) f(c, philox4x32(first + static_cast<uint64_t>(c), 0, key));
   });
 }
 }  // namespace

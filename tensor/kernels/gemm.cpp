@@ -8,9 +8,9 @@
 // packed B chunk cover.
 //
 // Loop nest (GotoBLAS/BLIS order), per job:
-//   for jc in N step NC:     pack op(B)[:, jc:jc+NC], every K block       (L3)
-//     for ic in M step MC:
-//       for pc in K step KC: pack op(A)[ic:ic+MC, pc:pc+KC]              (L2)
+//   for jc in N step NC:
+//     for pc in K step KC:   pack op(B)[pc:pc+KC, jc:jc+NC]              (L3)
+//       for ic in M step MC: pack op(A)[ic:ic+MC, pc:pc+KC]              (L2)
 //         for jr, ir over the NR×MR tiles: micro_kernel → C tile         (B micro-panel in L1)
 // A job is one GEMM of a batch, or one rectangle of a GEMM cut for the threads (on tile
 // boundaries, across M or N, never across K). Each job packs what it reads into its thread's
@@ -52,7 +52,7 @@ constexpr int kNV = 2;  // vectors per tile row
 constexpr int kNR = kNV * static_cast<int>(kWidth);
 
 // Cache blocking. KC·NR·4 bytes of B micro-panel stay in L1 (256·32·4 = 32 KiB of 48 KiB) while
-// the A block (MC·KC·4 ≤ 512 KiB) streams from L2; the packed B chunk (K·NC·4 ≤ 4 MiB) lives in L3.
+// the A block (MC·KC·4 ≤ 512 KiB) streams from L2; the packed B block (KC·NC·4 ≤ 4 MiB) lives in L3.
 // (KC from 256 to 512 measured the same; 128 and 192 lost 3-5%.)
 constexpr int64_t kKCMax = 256;
 constexpr int64_t kABlockBytes = 512 * 1024;
@@ -96,7 +96,7 @@ Blocking make_blocking(int64_t M, int64_t N, int64_t K) {
   // Balanced blocks: ceil(M / MCmax) blocks of equal size instead of full blocks plus a sliver.
   const int64_t mc_max = std::max<int64_t>(kMR, kABlockBytes / (4 * b.kc) / kMR * kMR);
   b.mc = round_up(ceil_div(M, ceil_div(M, mc_max)), kMR);
-  const int64_t nc_max = std::max<int64_t>(kNR, kBChunkBytes / (4 * std::max<int64_t>(K, 1)) / kNR * kNR);
+  const int64_t nc_max = std::max<int64_t>(kNR, kBChunkBytes / (4 * b.kc) / kNR * kNR);
   b.nc = round_up(ceil_div(N, ceil_div(N, nc_max)), kNR);
   return b;
 }
@@ -182,19 +182,34 @@ void transpose16(const float*, int64_t, int, float*, int64_t, int) {}
 // dst (ceil(mc/MR), kl, MR) ← op(A)[i0:i0+mc, k0:k0+kl]
 void pack_a(const Problem& p, int64_t i0, int64_t mc, int64_t k0, int64_t kl, int64_t panel_begin,
             int64_t panel_end, float* dst) {
+  if (p.trans_a) {
+    // op(A)(i, k) = A[k, i]: each k is a contiguous run of MR values per panel. In chunks of 8 k
+    // across all panels, so the 8 rows of A being read stay in L1 and each panel gets 8·MR
+    // contiguous values (one panel over all of K instead read lda-strided lines that L1 could not keep).
+    constexpr int64_t kChunk = 8;
+    for (int64_t kb = 0; kb < kl; kb += kChunk) {
+      const int64_t kn = std::min(kChunk, kl - kb);
+      for (int64_t r = panel_begin; r < panel_end; ++r) {
+        const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
+        const float* s = p.A + (k0 + kb) * p.lda + i0 + r * kMR;
+        float* d = dst + r * kl * kMR + kb * kMR;
+        for (int64_t k = 0; k < kn; ++k) {
+          if (rows == kMR) {
+            std::memcpy(d + k * kMR, s + k * p.lda, sizeof(float) * kMR);
+          } else {
+            for (int64_t i = 0; i < rows; ++i) d[k * kMR + i] = s[k * p.lda + i];
+            for (int64_t i = rows; i < kMR; ++i) d[k * kMR + i] = 0.0f;
+          }
+        }
+      }
+    }
+    return;
+  }
   for (int64_t r = panel_begin; r < panel_end; ++r) {
     float* d = dst + r * kl * kMR;
     const int64_t row0 = i0 + r * kMR;
     const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
-    if (p.trans_a) {
-      // op(A)(i, k) = A[k, i]: each k is a contiguous run of `rows` values.
-      for (int64_t k = 0; k < kl; ++k) {
-        const float* s = p.A + (k0 + k) * p.lda + row0;
-        for (int64_t i = 0; i < rows; ++i) d[k * kMR + i] = s[i];
-        for (int64_t i = rows; i < kMR; ++i) d[k * kMR + i] = 0.0f;
-      }
-    } else {
-      // op(A)(i, k) = A[i, k]: a transpose, 16 k at a time while MR ≤ 16, then row by row.
+    {  // op(A)(i, k) = A[i, k]: a transpose, 16 k at a time while MR ≤ 16, then row by row.
       int64_t k = 0;
       if (kFastTranspose && kMR <= 16)
         for (; k + 16 <= kl; k += 16)
@@ -332,32 +347,30 @@ void tile(int64_t kl, const float* a, const float* b, float alpha, float beta, f
 }
 
 // ---------------------------------------------------------------------------------------------
-// The driver for one GEMM, run by every thread of a team (tid of nth) on shared buffers, or by
-// one thread alone (nth == 1). bbuf holds K·NC floats, a0/a1 MC·KC floats each.
-// One GEMM (or one rectangle of one) on the calling thread. bbuf holds K·NC floats, abuf MC·KC.
+// One GEMM (or one rectangle of one) on the calling thread. bbuf holds KC·NC floats, abuf MC·KC.
+// BLIS order: a K block of B is packed once per column chunk, and each A block once per K block
+// and column chunk. (An earlier order packed all of K for a chunk of B first, which cut NC to
+// 4 MiB / (4·K): 64 columns for a weight gradient's K of 12,608 rows, so op(A) was packed 8 to 16
+// times over and its packing took 8 % of a training step.)
 void run_gemm(const Problem& p, const Blocking& bk, float* bbuf, float* abuf) {
   for (int64_t jc = 0; jc < p.N; jc += bk.nc) {
     const int64_t nc = std::min(bk.nc, p.N - jc);
     const int64_t np = ceil_div(nc, kNR);
-    const int64_t ncp = np * kNR;
-    if (!p.packed_b)
-      for (int64_t pb = 0; pb < bk.nkb; ++pb) {
-        const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
+    for (int64_t pb = 0; pb < bk.nkb; ++pb) {
+      const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
+      if (!p.packed_b)
         for (int64_t q = 0; q < np; ++q)
-          pack_b_panel(p, jc + q * kNR, std::min<int64_t>(kNR, nc - q * kNR), k0, kl, bbuf + k0 * ncp + q * kl * kNR);
-      }
-    for (int64_t ic = 0; ic < p.M; ic += bk.mc) {
-      const int64_t mc = std::min(bk.mc, p.M - ic);
-      const int64_t mp = ceil_div(mc, kMR);
-      for (int64_t pb = 0; pb < bk.nkb; ++pb) {
-        const int64_t k0 = pb * bk.kc, kl = std::min(bk.kc, p.K - k0);
+          pack_b_panel(p, jc + q * kNR, std::min<int64_t>(kNR, nc - q * kNR), k0, kl, bbuf + q * kl * kNR);
+      // The first K block brings in beta·C; later ones add onto what is there, in order.
+      const float beta = pb == 0 ? p.beta : 1.0f;
+      for (int64_t ic = 0; ic < p.M; ic += bk.mc) {
+        const int64_t mc = std::min(bk.mc, p.M - ic);
+        const int64_t mp = ceil_div(mc, kMR);
         pack_a(p, ic, mc, k0, kl, 0, mp, abuf);
-        // The first K block brings in beta·C; later ones add onto what is there.
-        const float beta = pb == 0 ? p.beta : 1.0f;
         // Column panel outer: its B micro-panel stays in L1 while the A block streams past it.
         for (int64_t q = 0; q < np; ++q) {
           const int64_t cols = std::min<int64_t>(kNR, nc - q * kNR);
-          const float* bq = p.packed_b ? p.packed_b + (jc / kNR + q) * p.K * kNR + k0 * kNR : bbuf + k0 * ncp + q * kl * kNR;
+          const float* bq = p.packed_b ? p.packed_b + (jc / kNR + q) * p.K * kNR + k0 * kNR : bbuf + q * kl * kNR;
           for (int64_t r = 0; r < mp; ++r) {
             const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
             float* c = p.C + (ic + r * kMR) * p.ldc + jc + q * kNR;
@@ -510,7 +523,7 @@ void run_batch(int64_t batch, const Problem& base, int64_t stride_a, int64_t str
     const int64_t j0 = np * tj / tn * kNR, j1 = std::min(N, np * (tj + 1) / tn * kNR);
     const Problem s = sub_problem(problem(b), i0, i1 - i0, j0, j1 - j0);
     const Blocking bk = make_blocking(s.M, s.N, s.K);
-    run_gemm(s, bk, tls_scratch.b.get(s.K * bk.nc), tls_scratch.a.get(bk.mc * bk.kc));
+    run_gemm(s, bk, tls_scratch.b.get(bk.kc * bk.nc), tls_scratch.a.get(bk.mc * bk.kc));
   };
   if (nth == 1 || jobs == 1) {
     for (int64_t job = 0; job < jobs; ++job) run_job(job);

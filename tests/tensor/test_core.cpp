@@ -64,6 +64,29 @@ TEST(Random, PhiloxKnownAnswer) {
   EXPECT_EQ(w[3], 0x9b00dbd8u);
 }
 
+TEST(Random, DrawsAreThePhiloxWordsOfTheirCounters) {
+  // The draws run 16 counters at a time with AVX-512 (and the scalar block for the rest): every
+  // value must be the word of philox4x32 its index names, across a carry into the counter's
+  // high 32 bits and at both ends of a range that is not a multiple of 16 counters.
+  const uint64_t key = 0x0123456789abcdefull, offset = (uint64_t{1} << 32) - 21;
+  const int64_t n = 4 * 97 + 3;
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    Generator g(key);
+    g.set_state(key, offset);
+    std::vector<float> u(n), keep(n);
+    g.uniform(u.data(), n);
+    g.set_state(key, offset);
+    g.bernoulli(keep.data(), n, 0.3f);
+    for (int64_t i = 0; i < n; ++i) {
+      const uint32_t w = philox4x32(offset + static_cast<uint64_t>(i / 4), 0, key)[i % 4];
+      const float expected = static_cast<float>(w >> 8) * (1.0f / 16777216.0f);
+      ASSERT_EQ(u[i], expected) << "value " << i << ", " << threads << " thread(s)";
+      ASSERT_EQ(keep[i], expected < 0.3f ? 1.0f : 0.0f) << "value " << i;
+    }
+  }
+}
+
 TEST(Random, SameSeedSameBitsAnyThreadCount) {
   const int64_t n = 100003;
   std::vector<float> a(n), b(n);
