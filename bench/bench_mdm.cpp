@@ -138,7 +138,14 @@ void BM_mdm_forward_bf16(benchmark::State& state) {
 }
 BENCHMARK(BM_mdm_forward_bf16)->ArgName("B")->Arg(2)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-void BM_mdm_train_step(benchmark::State& state) {
+// precision: the linear layers' forward and input gradients (TrainPrecisionScope, train prior
+// --precision); weight gradients, AdamW and everything else stay fp32.
+void mdm_train_step(benchmark::State& state, pm::Precision precision) {
+  if (precision == pm::Precision::kBf16 && !pm::kernels::bf16_supported()) {
+    state.SkipWithError("no AVX512-BF16 on this CPU");
+    return;
+  }
+  const pm::TrainPrecisionScope scope(precision);
   Setup s(state.range(0));
   pm::Generator drop(3);
   s.model.set_generator(&drop);
@@ -168,7 +175,10 @@ void BM_mdm_train_step(benchmark::State& state) {
       benchmark::Counter(3e-9 * forward_flops(state.range(0)), benchmark::Counter::kIsIterationInvariantRate);
   state.counters["peak_RSS_MB"] = peak_rss_mb();
 }
+void BM_mdm_train_step(benchmark::State& state) { mdm_train_step(state, pm::Precision::kFp32); }
+void BM_mdm_train_step_bf16(benchmark::State& state) { mdm_train_step(state, pm::Precision::kBf16); }
 BENCHMARK(BM_mdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
+BENCHMARK(BM_mdm_train_step_bf16)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 
 // ComMDM (split 8, in_both_out_cur, 2 block layers) on the full-size prior: train_commdm's step,
 // with the frozen prior's linear layers in `prior` precision (train commdm --prior-precision).

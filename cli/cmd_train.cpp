@@ -55,6 +55,10 @@ void add_train(CLI::App& app) {
   prior->add_option("--text-dim", o->model.clip_dim, "Width of the text embedding")->capture_default_str();
   prior->add_option("--diffusion-steps", o->diffusion.steps, "Diffusion steps")->capture_default_str();
   prior->add_option("--noise-schedule", o->diffusion.schedule, "cosine or linear")->capture_default_str();
+  prior->add_option("--precision", o->precision, "The linear layers' forward and input gradients: fp32 (exact) or bf16 "
+                                                "(AVX512-BF16, fp32 accumulation; weight gradients and AdamW stay fp32)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   add_clip_option(prior);
   prior->callback([o] {
     o->clip = clip_option();
@@ -85,6 +89,10 @@ void add_train(CLI::App& app) {
   ctl->add_option("--lr", f->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--save-every", f->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--seed", f->seed, "Seed of every random draw")->capture_default_str();
+  ctl->add_option("--precision", f->precision, "The linear layers' forward and input gradients: fp32 (exact) or bf16 "
+                                                "(AVX512-BF16, fp32 accumulation; weight gradients and AdamW stay fp32)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"fp32", "bf16"}));
   ctl->add_option("--ema", f->ema, "Decay of an exponential moving average of the weights (0: off), as train prior's")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 0.999999));
@@ -153,7 +161,11 @@ void add_train(CLI::App& app) {
   com->add_option("--com-ff-size", m->block.ff_size, "Feed-forward width of the block's transformer")->capture_default_str();
   com->add_flag("--prior-dropout", m->block.prior_dropout, "Dropout inside the frozen prior too (the original's accident)");
   com->add_option("--prior-precision", m->prior_precision, "The frozen prior's linear layers: fp32 (exact) or bf16 "
-                                                           "(AVX512-BF16: faster, the block still trains in fp32)")
+                                                           "(AVX512-BF16: faster; the block's own precision is --precision)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"fp32", "bf16"}));
+  com->add_option("--precision", m->precision, "The linear layers' forward and input gradients: fp32 (exact) or bf16 "
+                                                "(AVX512-BF16, fp32 accumulation; weight gradients and AdamW stay fp32)")
       ->capture_default_str()
       ->check(CLI::IsMember({"fp32", "bf16"}));
   com->add_option("--max-train", m->max_train, "Train on the first N sequences only, with their mirrors (0: all)")

@@ -78,6 +78,9 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
                              {"seed", opt.seed}};
   const Precision prior_precision = parse_precision(opt.prior_precision);
   if (prior_precision != Precision::kFp32) settings["prior_precision"] = opt.prior_precision;  // absent: fp32
+  const Precision precision = parse_precision(opt.precision);
+  const TrainPrecisionScope precision_scope(precision);  // here, so a CPU without bf16 fails before any work
+  if (precision != Precision::kFp32) settings["precision"] = opt.precision;
   nlohmann::json now, stored;  // a resumed run's settings and the run's record, checked once the data is read
   if (opt.resume) {
     model = nn::load_commdm(opt.out, &resumed);
@@ -89,6 +92,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     now = settings, stored = model->config.extra.value("train_commdm", nlohmann::json::object());
     now["prior_precision"] = opt.prior_precision;
     if (!stored.contains("prior_precision")) stored["prior_precision"] = "fp32";
+    now["precision"] = opt.precision;
+    if (!stored.contains("precision")) stored["precision"] = "fp32";
     const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
         {"func", opt.block.func, have.func},
         {"com_layers", opt.block.layers, have.layers},

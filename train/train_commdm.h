@@ -31,8 +31,11 @@ struct ComMdmTrainOptions {
   nn::ComMdmConfig block;  // split, func, layers, heads, ff_size, prior_dropout (prior: from the file)
   // The frozen prior's linear layers (everything before the block, which records no graph):
   // "fp32" (exact, the default) or "bf16" (packed bf16 weights, fp32 accumulation, as
-  // --precision bf16 sampling; AVX512-BF16 only). The block and output_process train in fp32.
+  // --precision bf16 sampling; AVX512-BF16 only).
   std::string prior_precision = "fp32";
+  // The block's (and output_process's) linear layers in training, as train prior's --precision:
+  // "fp32" (exact) or "bf16" (forward and input gradients on AVX512-BF16, weight gradients fp32).
+  std::string precision = "fp32";
   int64_t max_train = 0;   // use only the first N sequences (0: all)
   int64_t prefix = 20;     // prefix mode: known frames after the canon frame
   int64_t batch = 64;

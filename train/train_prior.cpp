@@ -120,6 +120,9 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
                              {"grad_clip", opt.grad_clip}, {"split", opt.split}};
   if (finetune) settings["prior"] = opt.init_from, settings["mask"] = opt.masks;  // named as the flags
   if (opt.keyframe_prob > 0) settings["keyframes"] = opt.keyframe_prob, settings["max_keyframes"] = opt.max_keyframes;
+  const Precision precision = parse_precision(opt.precision);
+  const TrainPrecisionScope precision_scope(precision);  // here, so a CPU without bf16 fails before any work
+  if (precision != Precision::kFp32) settings["precision"] = opt.precision;  // absent: fp32
   if (opt.resume) {
     model = nn::load_mdm(opt.out, &resumed);
     nn::attach_clip(*model, opt.clip);
@@ -132,6 +135,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
       stored["mask"] = model->config.extra.value("inpainting_mask", std::vector<std::string>{});
     nlohmann::json now = settings;
     now["mask"] = opt.masks;
+    now["precision"] = opt.precision;
+    if (!stored.contains("precision")) stored["precision"] = "fp32";
     // A sparse run resumed dense (or the reverse) is refused too.
     if (finetune || stored.contains("keyframes")) {
       if (!stored.contains("keyframes")) stored["keyframes"] = 0.0;

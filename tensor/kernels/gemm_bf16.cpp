@@ -144,20 +144,93 @@ bool bf16_supported() {
 #endif
 }
 
-PackedBf16::PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw) : n_(N), k_(K), data_(nullptr, std::free) {
-  PM_CHECK(N > 0 && K > 0 && ldw >= K, "PackedBf16: expected a weight N x K with N, K > 0 and ldw >= K, got N=", N,
-           " K=", K, " ldw=", ldw);
+#if PM_BF16_X86
+#pragma GCC push_options
+#pragma GCC target("avx512f,avx512bw,avx512bf16")
+namespace {
+// to_bf16 on 16 lanes: each lane's bf16 in its low 16 bits (the high 16 are zero).
+__m512i round_bf16(__m512i u) {
+  const __m512i lsb = _mm512_and_si512(_mm512_srli_epi32(u, 16), _mm512_set1_epi32(1));
+  const __m512i r = _mm512_srli_epi32(_mm512_add_epi32(_mm512_add_epi32(u, _mm512_set1_epi32(0x7FFF)), lsb), 16);
+  const __mmask16 nan = _mm512_cmpgt_epu32_mask(_mm512_and_si512(u, _mm512_set1_epi32(0x7FFFFFFF)),
+                                                _mm512_set1_epi32(0x7F800000));
+  const __m512i quiet = _mm512_and_si512(_mm512_or_si512(_mm512_srli_epi32(u, 16), _mm512_set1_epi32(0x40)),
+                                         _mm512_set1_epi32(0xFFFF));
+  return _mm512_mask_mov_epi32(r, nan, quiet);
+}
+
+__mmask16 lanes_below(int64_t left) {
+  return left >= 16 ? static_cast<__mmask16>(0xFFFF) : left <= 0 ? 0 : static_cast<__mmask16>((1u << left) - 1);
+}
+
+// Panel p of a kKN source: pairs of rows k, k+1 interleaved, 16 columns per vector.
+void pack_panel_kn(const float* S, int64_t N, int64_t K, int64_t ld, int64_t p, int64_t k2, uint32_t* d) {
+  for (int64_t kk = 0; kk < k2; ++kk) {
+    const float* r0 = S + 2 * kk * ld;
+    const bool has1 = 2 * kk + 1 < K;
+    for (int64_t v = 0; v < kPanel / 16; ++v) {
+      const int64_t col = p * kPanel + 16 * v;
+      const __mmask16 m = lanes_below(N - col);
+      const __m512i lo = round_bf16(_mm512_maskz_loadu_epi32(m, r0 + col));
+      const __m512i hi = has1 ? round_bf16(_mm512_maskz_loadu_epi32(m, r0 + ld + col)) : _mm512_setzero_si512();
+      _mm512_storeu_si512(d + (p * k2 + kk) * kPanel + 16 * v, _mm512_or_si512(lo, _mm512_slli_epi32(hi, 16)));
+    }
+  }
+}
+
+// Panel p of a kNK source: each column's row of S, 16 values (8 pairs) per vector, the pairs
+// scattered to their k rows of the panel. Columns past N stay zero.
+void pack_panel_nk(const float* S, int64_t N, int64_t K, int64_t ld, int64_t p, int64_t k2, uint32_t* d) {
+  alignas(32) uint32_t pairs[8];
+  for (int64_t j = 0; j < kPanel && p * kPanel + j < N; ++j) {
+    const float* row = S + (p * kPanel + j) * ld;
+    for (int64_t k = 0; k < 2 * k2; k += 16) {
+      const __m512i r = round_bf16(_mm512_maskz_loadu_epi32(lanes_below(K - k), row + k));
+      // 64-bit lane t holds pair t's two values at bits 0 and 32: bring the second down to bit 16.
+      const __m512i two = _mm512_or_si512(_mm512_and_si512(r, _mm512_set1_epi64(0xFFFF)),
+                                          _mm512_and_si512(_mm512_srli_epi64(r, 16), _mm512_set1_epi64(0xFFFF0000)));
+      _mm256_store_si256(reinterpret_cast<__m256i*>(pairs), _mm512_cvtepi64_epi32(two));
+      const int64_t kk0 = k / 2;
+      for (int64_t t = 0; t < 8 && kk0 + t < k2; ++t) d[(p * k2 + kk0 + t) * kPanel + j] = pairs[t];
+    }
+  }
+}
+}  // namespace
+#pragma GCC pop_options
+#endif
+
+PackedBf16::PackedBf16(const float* W, int64_t N, int64_t K, int64_t ld, Bf16Source layout)
+    : n_(N), k_(K), data_(nullptr, std::free) {
+  const bool nk = layout == Bf16Source::kNK;
+  PM_CHECK(N > 0 && K > 0 && ld >= (nk ? K : N), "PackedBf16: expected a ", nk ? "weight N x K" : "source K x N",
+           " with N, K > 0 and ld >= ", nk ? "K" : "N", ", got N=", N, " K=", K, " ld=", ld);
   const int64_t np = ceil_div(N, kPanel), k2 = ceil_div(K, 2);
   const int64_t n = np * k2 * 2 * kPanel;
   data_.reset(static_cast<uint16_t*>(aligned(static_cast<size_t>(n) * 2)));
   uint16_t* d = data_.get();
-  for (int64_t p = 0; p < np; ++p)
-    for (int64_t kk = 0; kk < k2; ++kk)
-      for (int64_t j = 0; j < kPanel; ++j)
-        for (int64_t h = 0; h < 2; ++h) {
-          const int64_t col = p * kPanel + j, k = 2 * kk + h;
-          d[((p * k2 + kk) * kPanel + j) * 2 + h] = col < N && k < K ? to_bf16(W[col * ldw + k]) : 0;
-        }
+  if (!bf16_supported()) {  // the scalar layout, for a CPU that will refuse to multiply with it anyway
+    for (int64_t p = 0; p < np; ++p)
+      for (int64_t kk = 0; kk < k2; ++kk)
+        for (int64_t j = 0; j < kPanel; ++j)
+          for (int64_t h = 0; h < 2; ++h) {
+            const int64_t col = p * kPanel + j, k = 2 * kk + h;
+            d[((p * k2 + kk) * kPanel + j) * 2 + h] =
+                col < N && k < K ? to_bf16(nk ? W[col * ld + k] : W[k * ld + col]) : 0;
+          }
+    return;
+  }
+#if PM_BF16_X86
+  uint32_t* d32 = reinterpret_cast<uint32_t*>(d);
+  if (nk) std::memset(d, 0, static_cast<size_t>(n) * 2);
+  const bool parallel = !omp_in_parallel() && np > 1 && static_cast<double>(N) * K >= 65536;
+#pragma omp parallel for num_threads(parallel ? omp_get_max_threads() : 1) schedule(static)
+  for (int64_t p = 0; p < np; ++p) {
+    if (nk)
+      pack_panel_nk(W, N, K, ld, p, k2, d32);
+    else
+      pack_panel_kn(W, N, K, ld, p, k2, d32);
+  }
+#endif
 }
 
 int64_t PackedBf16::bytes() const { return ceil_div(n_, kPanel) * ceil_div(k_, 2) * 2 * kPanel * 2; }

@@ -1,4 +1,4 @@
-// bf16 GEMM for inference: C = A · Wᵀ (+ beta·C) with the weight W (N×K, the linear-layer layout)
+// bf16 GEMM for inference and training: C = A · Wᵀ (+ beta·C) with the weight W (N×K, the linear-layer layout)
 // packed once into bf16 column panels and the activations A (M×K fp32) rounded to bf16 as they
 // are packed; products accumulate in fp32. On AVX512-BF16 (vdpbf16ps: 32 multiply-adds per
 // instruction, twice fp32 FMA's) where the CPU has it; there is no AMX path yet. Callers check
@@ -19,11 +19,18 @@ namespace pm::kernels {
 // The CPU can run the bf16 kernel (AVX512F + AVX512BW + AVX512-BF16, asked of cpuid at run time).
 bool bf16_supported();
 
-// W (N×K, row stride ldw ≥ K) rounded to bf16 and packed: 64-column panels, k in pairs, each pair
-// of one column adjacent (vdpbf16ps's operand); K padded to even and N to 64 with zeros.
+// How the source of a pack is stored: kNK, a weight W (N×K, row stride ld ≥ K): C = A·Wᵀ, the
+// forward of a linear layer; kKN, the transpose (K×N, row stride ld ≥ N): C = A·S, as in a
+// linear layer's input gradient d_x = d_y·W, whose B operand is the weight itself.
+enum class Bf16Source { kNK, kKN };
+
+// The source rounded to bf16 (round to nearest even, as to_bf16, denormals kept) and packed:
+// 64-column panels, k in pairs, each pair of one column adjacent (vdpbf16ps's operand); K padded
+// to even and N to 64 with zeros. Vectorised and parallel over panels, so that training can pack
+// its changing weights every step (tests/tensor/test_gemm_bf16.cpp checks both layouts' bytes).
 class PackedBf16 {
  public:
-  PackedBf16(const float* W, int64_t N, int64_t K, int64_t ldw);
+  PackedBf16(const float* W, int64_t N, int64_t K, int64_t ld, Bf16Source layout = Bf16Source::kNK);
   int64_t N() const { return n_; }
   int64_t K() const { return k_; }
   const uint16_t* data() const { return data_.get(); }

@@ -170,6 +170,20 @@ PrecisionScope::~PrecisionScope() {
   if (cache_) t_cache = nullptr;
 }
 
+namespace {
+thread_local Precision t_train_precision = Precision::kFp32;
+}  // namespace
+
+TrainPrecisionScope::TrainPrecisionScope(Precision p) : previous_(t_train_precision) {
+  PM_CHECK(p == Precision::kFp32 || kernels::bf16_supported(),
+           "bf16 training needs AVX512-BF16, which this CPU does not have (cpuid); use fp32");
+  t_train_precision = p;
+}
+
+TrainPrecisionScope::~TrainPrecisionScope() { t_train_precision = previous_; }
+
+Precision train_precision() { return t_train_precision; }
+
 // ---------------------------------------------------------------------------------------------
 // linear: y (N, O) = x (N, I) · wᵀ + b, with w (O, I).
 
@@ -191,9 +205,14 @@ Tensor linear_impl(const Tensor& x, const Tensor& w, const Tensor& b, const kern
   Tensor y = Tensor::empty(y_shape);  // (N, O)
   const bool rec = needs_record({&x, &w, &b});
   const PrecisionScope::Cache::Entry* packed = rec || N == 0 ? nullptr : packed_weight(w);
+  // Training in bf16 (TrainPrecisionScope): the recorded forward and d_x on the bf16 kernel.
+  const bool bf16 = rec && N > 0 && t_train_precision == Precision::kBf16 && O >= 16 && I >= 16;
   if (fused) *fused = act && packed;
   kernels::GemmEpilogue ep{b.defined() ? b.data() : nullptr, act && packed, act ? *act : kernels::Unary::gelu};
-  if (packed && packed->bf16) {
+  if (bf16) {
+    const kernels::PackedBf16 pw(w.data(), O, I, I);
+    kernels::gemm_bf16(N, x.data(), I, pw, 0.0f, y.data(), O, &ep);
+  } else if (packed && packed->bf16) {
     kernels::gemm_bf16(N, x.data(), I, *packed->bf16, 0.0f, y.data(), O, &ep);
   } else if (packed) {
     kernels::sgemm_packed(N, x.data(), I, *packed->fp32, 0.0f, y.data(), O, &ep);
@@ -205,10 +224,15 @@ Tensor linear_impl(const Tensor& x, const Tensor& w, const Tensor& b, const kern
   // d_x reads w and d_w reads x: keep each only if the other side is trainable.
   const Tensor w_saved = rec && x.requires_grad() ? w.detach() : Tensor();
   const Tensor x_saved = rec && w.requires_grad() ? x.detach() : Tensor();
-  record(y, {&x, &w, &b}, "linear", [x_saved, w_saved, x_shape, N, I, O](const Tensor& d_y, Grads& g) {
+  record(y, {&x, &w, &b}, "linear", [x_saved, w_saved, x_shape, N, I, O, bf16](const Tensor& d_y, Grads& g) {
     if (g.needs(0)) {  // d_x (N, I) = d_y (N, O) · w (O, I)
       Tensor d_x = Tensor::empty(x_shape);
-      gemm(false, false, N, I, O, d_y.data(), O, w_saved.data(), I, 0.0f, d_x.data(), I);
+      if (bf16) {  // w (O, I) is the product's K×N operand as it stands
+        const kernels::PackedBf16 pw(w_saved.data(), I, O, I, kernels::Bf16Source::kKN);
+        kernels::gemm_bf16(N, d_y.data(), O, pw, 0.0f, d_x.data(), I);
+      } else {
+        gemm(false, false, N, I, O, d_y.data(), O, w_saved.data(), I, 0.0f, d_x.data(), I);
+      }
       g.set(0, d_x);
     }
     if (g.needs(1)) {  // d_w (O, I) = d_yᵀ (O, N) · x (N, I)

@@ -44,6 +44,26 @@ class PrecisionScope {
   std::unique_ptr<Cache> cache_;  // null when fp32 or nested
 };
 
+// Training precision of linear() where it records a graph (kFp32 unless a scope says otherwise).
+// With kBf16, a linear layer whose weight is at least 16×16 runs its forward product and its input
+// gradient d_x = d_y·w on the bf16 kernel: the weight is rounded and packed at each call (so it
+// follows the optimizer), the activations as they are read, and the products accumulate in fp32.
+// The weight and bias gradients (d_w = d_yᵀ·x, a reduction over every row of the batch, and d_b)
+// stay fp32, as do the master weights, AdamW's state and every op that is not a linear layer.
+// While alive on this thread (nested scopes restore the outer one's choice on exit); throws for
+// bf16 without AVX512-BF16.
+class TrainPrecisionScope {
+ public:
+  explicit TrainPrecisionScope(Precision p);
+  ~TrainPrecisionScope();
+  TrainPrecisionScope(const TrainPrecisionScope&) = delete;
+  TrainPrecisionScope& operator=(const TrainPrecisionScope&) = delete;
+
+ private:
+  Precision previous_;
+};
+Precision train_precision();
+
 // x (..., in) · wᵀ + b with PyTorch's weight layout w (out, in), b (out) or undefined.
 Tensor linear(const Tensor& x, const Tensor& w, const Tensor& b = Tensor());
 // activation(linear(x, w, b)). Without autograd on pre-packed weights (inside a PrecisionScope)

@@ -8,6 +8,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iterator>
+#include <tuple>
 #include <vector>
 
 #include "tensor/kernels/gemm.h"
@@ -39,6 +41,45 @@ TEST(Bf16, RoundsToNearestEven) {
   EXPECT_EQ(from_bf16(to_bf16(INFINITY)), INFINITY);
   // 8 significant bits: the rounding error is at most half a unit in the last place, 2⁻⁸ relative.
   for (float x : randn(1000, 1)) EXPECT_LE(std::abs(from_bf16(to_bf16(x)) - x), std::abs(x) * 0x1p-8f);
+}
+
+// The packed layout by its definition (gemm_bf16.h): panel p, pair kk, column j, half h.
+std::vector<uint16_t> pack_ref(const std::vector<float>& S, int64_t N, int64_t K, int64_t ld, bool kn) {
+  const int64_t np = (N + 63) / 64, k2 = (K + 1) / 2;
+  std::vector<uint16_t> d(static_cast<size_t>(np * k2 * 128));
+  for (int64_t p = 0; p < np; ++p)
+    for (int64_t kk = 0; kk < k2; ++kk)
+      for (int64_t j = 0; j < 64; ++j)
+        for (int64_t h = 0; h < 2; ++h) {
+          const int64_t col = p * 64 + j, k = 2 * kk + h;
+          d[((p * k2 + kk) * 64 + j) * 2 + h] = col < N && k < K ? to_bf16(kn ? S[k * ld + col] : S[col * ld + k]) : 0;
+        }
+  return d;
+}
+
+TEST(GemmBf16, PacksBothLayoutsByteForByte) {
+  // The vectorised packs (a weight N×K, and a K×N source: a linear layer's d_x = d_y·W) against
+  // the definition: odd K, N across a cut panel, a row stride, and the values whose rounding is
+  // special: ties both ways, a carry into the exponent, denormals (kept, as to_bf16 keeps them),
+  // ±0, ±inf and NaN (quiet, sign kept).
+  const float special[] = {1.0f + 0x1p-8f, 1.0f + 3 * 0x1p-8f, 0x1.fffffep127f, 0x1p-140f, -0x1p-133f, 0.0f, -0.0f,
+                           INFINITY, -INFINITY, NAN, -NAN, 1.0f - 0x1p-25f};
+  for (const auto& [N, K, pad] : {std::tuple<int64_t, int64_t, int64_t>{70, 33, 5}, {64, 2, 0}, {1, 1, 0}, {130, 512, 3}}) {
+    for (const bool kn : {false, true}) {
+      const int64_t ld = (kn ? N : K) + pad;
+      std::vector<float> S = randn((kn ? K : N) * ld, 20);
+      for (size_t i = 0; i < S.size(); i += 7) S[i] = special[(i / 7) % std::size(special)];
+      for (int threads : {1, 2}) {
+        set_num_threads(threads);
+        const PackedBf16 pw(S.data(), N, K, ld, kn ? Bf16Source::kKN : Bf16Source::kNK);
+        const std::vector<uint16_t> want = pack_ref(S, N, K, ld, kn);
+        ASSERT_EQ(pw.bytes(), static_cast<int64_t>(want.size() * 2));
+        for (size_t i = 0; i < want.size(); ++i)
+          ASSERT_EQ(pw.data()[i], want[i]) << "N=" << N << " K=" << K << (kn ? " K×N" : " N×K") << " element " << i
+                                           << ", " << threads << " thread(s)";
+      }
+    }
+  }
 }
 
 struct Shape3 {

@@ -233,6 +233,56 @@ TEST(Linear, FusedActivationGivesTheTwoOpsBits) {
   }
 }
 
+// bf16 training (TrainPrecisionScope): the forward and d_x on the bf16 kernel, against the
+// reference that rounds the same operands and sums in double (tolerance as in test_gemm_bf16.cpp:
+// fp32 accumulation over K terms, 1e-5 of Σ|a·b| plus |bias|); d_w and d_b the fp32 bits.
+TEST(Linear, Bf16TrainingRunsTheForwardAndInputGradientInBf16) {
+  if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  const int64_t R = 3 * 67, I = 129, O = 263;
+  Tensor x = rand_input(Shape{3, 67, I}, 60), w = rand_input(Shape{O, I}, 61), b = rand_input(Shape{O}, 62);
+  const Tensor r = rand_input(Shape{3, 67, O}, 63, false);
+  auto run = [&](Precision p) {
+    const TrainPrecisionScope scope(p);
+    EXPECT_EQ(train_precision(), p);
+    x.zero_grad(), w.zero_grad(), b.zero_grad();
+    const Tensor y = linear(x, w, b);
+    y.backward(r);
+    return std::vector<std::vector<float>>{y.to_vector(), x.grad().to_vector(), w.grad().to_vector(),
+                                           b.grad().to_vector()};
+  };
+  const auto f32 = run(Precision::kFp32), b16 = run(Precision::kBf16);
+  EXPECT_EQ(train_precision(), Precision::kFp32);  // the scope restored the default
+  auto rnd = [](float v) { return static_cast<double>(kernels::from_bf16(kernels::to_bf16(v))); };
+  const float *xs = x.data(), *ws = w.data(), *bs = b.data(), *rs = r.data();
+  for (int64_t i = 0; i < R; ++i)
+    for (int64_t o = 0; o < O; ++o) {
+      double s = 0, mag = std::abs(bs[o]);
+      for (int64_t k = 0; k < I; ++k) s += rnd(xs[i * I + k]) * rnd(ws[o * I + k]), mag += std::abs(xs[i * I + k] * ws[o * I + k]);
+      ASSERT_NEAR(b16[0][i * O + o], s + bs[o], 1e-5 * mag) << "y row " << i << " col " << o;
+    }
+  for (int64_t i = 0; i < R; ++i)
+    for (int64_t k = 0; k < I; ++k) {
+      double s = 0, mag = 0;
+      for (int64_t o = 0; o < O; ++o) s += rnd(rs[i * O + o]) * rnd(ws[o * I + k]), mag += std::abs(rs[i * O + o] * ws[o * I + k]);
+      ASSERT_NEAR(b16[1][i * I + k], s, 1e-5 * mag) << "d_x row " << i << " col " << k;
+    }
+  EXPECT_NE(b16[0], f32[0]);  // bf16 really ran
+  EXPECT_NE(b16[1], f32[1]);
+  EXPECT_EQ(b16[2], f32[2]);  // d_w = rᵀ·x and d_b: fp32, the same bits
+  EXPECT_EQ(b16[3], f32[3]);
+  // A weight under 16 wide stays fp32 (the canon head), and so does a forward without a graph.
+  const Tensor w_small = rand_input(Shape{4, I}, 64);
+  const TrainPrecisionScope scope(Precision::kBf16);
+  EXPECT_EQ(linear(x, w_small).to_vector(), [&] {
+    const TrainPrecisionScope fp32(Precision::kFp32);
+    return linear(x, w_small).to_vector();
+  }());
+  NoGradGuard no_grad;
+  const Tensor y_eval = linear(x, w, b);
+  const TrainPrecisionScope fp32(Precision::kFp32);
+  EXPECT_EQ(y_eval.to_vector(), linear(x, w, b).to_vector());
+}
+
 TEST(Linear, GradcheckWithActivation) {
   Tensor x = rand_input(Shape{3, 5, 17}, 53), w = rand_input(Shape{33, 17}, 54), b = rand_input(Shape{33}, 55);
   for (const LinearActivation act : {LinearActivation::gelu, LinearActivation::quick_gelu, LinearActivation::relu})

@@ -14,6 +14,8 @@
 #include "support/expect.h"
 #include "support/temp_dir.h"
 #include "support/tiny_corpus.h"
+#include "tensor/kernels/gemm_bf16.h"
+#include "tensor/parallel.h"
 #include "train/train_prior.h"
 
 namespace pm {
@@ -81,6 +83,44 @@ TEST_F(TrainPrior, ResumeIsExact) {
   };
   EXPECT_EQ(rows(straight.out).size(), 21u);
   EXPECT_EQ(rows(straight.out), rows(half.out));
+}
+
+// --precision bf16: the linear layers' forward and input gradients on AVX512-BF16. It really ran
+// (other weights than fp32's), learns the same (the loss within 2 % of fp32's after 10 steps: the
+// operands' rounding is 2⁻⁹ relative, and 10 steps of lr 1e-3 do not compound it to 2 %), is
+// recorded, resumes exactly, gives the same bits with 1 or 2 threads, and refuses to resume in fp32.
+TEST_F(TrainPrior, Bf16PrecisionTrainsResumesExactlyAndIsRecorded) {
+  if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  auto weights = [](const std::string& p) {
+    std::map<std::string, std::vector<float>> m;
+    for (const auto& [k, v] : nn::load_checkpoint(p).state_dict) m[k] = v.to_vector();
+    return m;
+  };
+  train::PriorTrainOptions fp32 = options("fp32.h5", 10), straight = options("bf16.h5", 10);
+  straight.precision = "bf16";
+  const double loss32 = train::train_prior(fp32).loss, loss16 = train::train_prior(straight).loss;
+  EXPECT_NEAR(loss16, loss32, 0.02 * loss32);
+  EXPECT_NE(weights(straight.out), weights(fp32.out));
+  EXPECT_EQ(nn::load_checkpoint(straight.out).config.at("train").at("precision"), "bf16");
+  EXPECT_FALSE(nn::load_checkpoint(fp32.out).config.at("train").contains("precision"));
+  set_num_threads(1);
+  train::PriorTrainOptions one = straight;
+  one.out = path("bf16_1thread.h5");
+  train::train_prior(one);
+  set_num_threads(2);
+  EXPECT_EQ(weights(one.out), weights(straight.out));
+  train::PriorTrainOptions half = options("half.h5", 5);
+  half.precision = "bf16";
+  train::train_prior(half);
+  half.steps = 10, half.resume = true;
+  train::PriorTrainOptions other = half;
+  other.precision = "fp32";
+  testing::expect_error([&] { train::train_prior(other); }, {"cannot resume", "--precision", "\"bf16\"", "\"fp32\""});
+  train::train_prior(half);
+  EXPECT_EQ(weights(half.out), weights(straight.out));
+  train::PriorTrainOptions bad = options("bad.h5", 1);
+  bad.precision = "fp16";
+  testing::expect_error([&] { train::train_prior(bad); }, {"unknown precision 'fp16'", "fp32 or bf16"});
 }
 
 // --ema: switched on when resuming step 5, the checkpoint's model is the running average of the
