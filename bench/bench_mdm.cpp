@@ -181,7 +181,8 @@ BENCHMARK(BM_mdm_train_step)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecon
 BENCHMARK(BM_mdm_train_step_bf16)->ArgName("B")->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(2);
 
 // ComMDM (split 8, in_both_out_cur, 2 block layers) on the full-size prior: train_commdm's step,
-// with the frozen prior's linear layers in `prior` precision (train commdm --prior-precision).
+// in `prior` precision for the frozen prior's linear layers and the block's (train commdm
+// --prior-precision and --precision: bf16 is both, as PyTorch's autocast runs everything in bf16).
 void commdm_train_step(benchmark::State& state, pm::Precision prior) {
   const int64_t B = state.range(0);
   if (prior == pm::Precision::kBf16 && !pm::kernels::bf16_supported()) {
@@ -189,6 +190,7 @@ void commdm_train_step(benchmark::State& state, pm::Precision prior) {
     return;
   }
   const pm::PrecisionScope scope(prior);
+  const pm::TrainPrecisionScope train_scope(prior);
   pm::Generator init(1), g(2), drop(3);
   pm::nn::ComMdmConfig c;
   pm::nn::ComMdm model(c, init);

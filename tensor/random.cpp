@@ -37,7 +37,7 @@ namespace {
 // A uniform float in (0, 1] from 24 random bits (never 0, so log() is safe).
 inline float to_unit_open0(uint32_t w) { return (static_cast<float>(w >> 8) + 1.0f) * (1.0f / 16777216.0f); }
 // A uniform float in [0, 1).
-inline float to_unit(uint32_t w) { return static_cast<float>(w >> 8) * (1.0f / 16777216.0f); }
+inline float to_unit(uint32_t w) { return philox_unit(w); }
 
 #if defined(__AVX512F__)
 constexpr int64_t kLanes = 16;
@@ -78,6 +78,20 @@ void philox16(uint64_t first, uint64_t key, uint32_t (&w)[4][kLanes]) {
 }
 #endif
 
+}  // namespace
+
+void philox4x32_16(uint64_t first, uint64_t key, uint32_t (&w)[4][16]) {
+#if defined(__AVX512F__)
+  philox16(first, key, w);
+#else
+  for (int64_t i = 0; i < 16; ++i) {
+    const auto b = philox4x32(first + static_cast<uint64_t>(i), 0, key);
+    for (int j = 0; j < 4; ++j) w[j][i] = b[j];
+  }
+#endif
+}
+
+namespace {
 // Calls f(counter_index, words) for each counter covering n values; value i uses word i % 4 of
 // counter i / 4. Parallel over counters: each counter's words depend only on its index. With
 // AVX-512, 16 counters at a time (the scalar block was 5 % of a training step, for its dropout);

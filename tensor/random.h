@@ -10,6 +10,11 @@ namespace pm {
 
 // One Philox-4x32-10 block: four 32-bit random words from a 128-bit counter and a 64-bit key.
 std::array<uint32_t, 4> philox4x32(uint64_t counter_lo, uint64_t counter_hi, uint64_t key);
+// 16 consecutive blocks at once: w[j][i] = philox4x32(first + i, 0, key)[j] (AVX-512 where the
+// target has it, the scalar block otherwise).
+void philox4x32_16(uint64_t first, uint64_t key, uint32_t (&w)[4][16]);
+// A uniform float in [0, 1) from a word: its top 24 bits · 2⁻²⁴ (what uniform and bernoulli use).
+inline float philox_unit(uint32_t w) { return static_cast<float>(w >> 8) * (1.0f / 16777216.0f); }
 
 class Generator {
  public:
@@ -24,6 +29,10 @@ class Generator {
   void bernoulli(float* out, int64_t n, float keep_prob);
   // One uniform 64-bit value, for seeding and shuffling.
   uint64_t next_u64();
+  // Reserves the counters of a draw of n values, as normal/uniform/bernoulli would, and returns
+  // the first: value i of that draw comes from word i % 4 of counter first + i / 4 (key seed()).
+  // For consumers that recompute the words instead of storing them (dropout's mask).
+  uint64_t reserve(int64_t n) { return take(n); }
 
  private:
   // Reserves the counters for n values (4 per counter) and returns the first.

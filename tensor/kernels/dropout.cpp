@@ -1,54 +1,65 @@
-// Dropout kernels (see dropout.h): xsimd loops and their scalar references.
+// Dropout kernels (see dropout.h): the recomputed mask applied on 64 values (16 counters) at a
+// time with AVX-512, the scalar reference beside it.
 #include "tensor/kernels/dropout.h"
 
+#include <array>
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "tensor/parallel.h"
-#include "tensor/simd.h"
+#include "tensor/random.h"
 
 namespace pm::kernels {
 
-using simd::fvec;
-using simd::kWidth;
-
 namespace {
-// ~32k values per chunk: a memory-bound product needs that much to pay for a thread.
+// Values per chunk, a multiple of 64 (16 counters): a memory-bound product needs ~32k to pay for a thread.
 constexpr int64_t kGrain = 32768;
+
+// Values [lo, hi) of the counter block starting at value 4·c (the tail, or where there is no AVX-512).
+void apply_scalar(const DropoutMask& m, int64_t c, const float* x, float* y, int64_t lo, int64_t hi) {
+  const std::array<uint32_t, 4> w = philox4x32(m.first + static_cast<uint64_t>(c), 0, m.key);
+  for (int64_t i = lo; i < hi; ++i) y[i] = x[i] * (philox_unit(w[i - 4 * c]) < m.keep_prob ? m.scale : 0.0f);
+}
 }  // namespace
 
-void dropout_forward(const float* x, float* mask, float scale, float* y, int64_t n) {
-  const fvec s(scale);
-  // Elements are independent: each thread writes its own range of mask and y.
-  parallel_for(n, kGrain, [&](int64_t lo, int64_t hi) {
-    int64_t i = lo;
-    for (; i + kWidth <= hi; i += kWidth) {
-      const fvec m = simd::load(mask + i) * s;
-      simd::store(mask + i, m);
-      simd::store(y + i, simd::load(x + i) * m);
-    }
-    for (; i < hi; ++i) {
-      mask[i] *= scale;
-      y[i] = x[i] * mask[i];
+void apply_dropout(const DropoutMask& m, const float* x, float* y, int64_t n) {
+  const int64_t blocks = n / 64;
+  // Blocks of 16 counters are independent: each thread writes its own values of y.
+  parallel_for(blocks, kGrain / 64, [&](int64_t lo, int64_t hi) {
+    for (int64_t blk = lo; blk < hi; ++blk) {
+      const int64_t c0 = 16 * blk, v0 = 64 * blk;
+#if defined(__AVX512F__) && defined(__BMI2__)
+      uint32_t w[4][16];
+      philox4x32_16(m.first + static_cast<uint64_t>(c0), m.key, w);
+      // keep bit 4i + j for word j of counter i: the four words' compare masks, interleaved.
+      const __m512 keep = _mm512_set1_ps(m.keep_prob), unit = _mm512_set1_ps(1.0f / 16777216.0f);
+      uint64_t bits = 0;
+      for (int j = 0; j < 4; ++j) {
+        const __m512 u = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srli_epi32(_mm512_loadu_si512(w[j]), 8)), unit);
+        const uint64_t kj = _mm512_cmp_ps_mask(u, keep, _CMP_LT_OQ);
+        bits |= _pdep_u64(kj, 0x1111111111111111ull << j);
+      }
+      const __m512 scale = _mm512_set1_ps(m.scale), zero = _mm512_setzero_ps();
+      for (int v = 0; v < 4; ++v) {
+        const __m512 xv = _mm512_loadu_ps(x + v0 + 16 * v);
+        const __mmask16 k = static_cast<__mmask16>(bits >> (16 * v));
+        _mm512_storeu_ps(y + v0 + 16 * v, _mm512_mask_blend_ps(k, _mm512_mul_ps(xv, zero), _mm512_mul_ps(xv, scale)));
+      }
+#else
+      for (int64_t c = c0; c < c0 + 16; ++c) apply_scalar(m, c, x, y, 4 * c, 4 * c + 4);
+#endif
     }
   });
+  for (int64_t c = 16 * blocks; 4 * c < n; ++c) apply_scalar(m, c, x, y, 4 * c, std::min(n, 4 * c + 4));
 }
 
-void dropout_forward_ref(const float* x, float* mask, float scale, float* y, int64_t n) {
+void apply_dropout_ref(const DropoutMask& m, const float* x, float* y, int64_t n) {
   for (int64_t i = 0; i < n; ++i) {
-    mask[i] *= scale;
-    y[i] = x[i] * mask[i];
+    const uint32_t w = philox4x32(m.first + static_cast<uint64_t>(i / 4), 0, m.key)[i % 4];
+    y[i] = x[i] * (philox_unit(w) < m.keep_prob ? m.scale : 0.0f);
   }
-}
-
-void dropout_backward(const float* d_y, const float* mask, float* d_x, int64_t n) {
-  // Elements are independent: each thread writes its own range of d_x.
-  parallel_for(n, kGrain, [&](int64_t lo, int64_t hi) {
-    int64_t i = lo;
-    for (; i + kWidth <= hi; i += kWidth) simd::store(d_x + i, simd::load(d_y + i) * simd::load(mask + i));
-    for (; i < hi; ++i) d_x[i] = d_y[i] * mask[i];
-  });
-}
-
-void dropout_backward_ref(const float* d_y, const float* mask, float* d_x, int64_t n) {
-  for (int64_t i = 0; i < n; ++i) d_x[i] = d_y[i] * mask[i];
 }
 
 }  // namespace pm::kernels

@@ -1,18 +1,25 @@
-// Dropout kernels: applying a drawn keep-mask to values, forward and backward. The mask itself
-// comes from Generator::bernoulli (tensor/random.h). Not here: the tape (tensor/ops/random_ops.cpp).
+// Dropout kernels: a keep-mask that is never stored. Value i of a dropout is kept when word i % 4
+// of Philox counter first + i / 4 says so (philox_unit(word) < keep_prob, the comparison of
+// Generator::bernoulli on the same counters), so the forward and the backward each recompute it
+// in registers instead of writing and reading a mask as large as the activation. Not here: the
+// tape (tensor/ops/random_ops.cpp, tensor/ops/attention.cpp).
 #pragma once
 
 #include <cstdint>
 
 namespace pm::kernels {
 
-// mask (n) holds 1 (keep) or 0 (drop) on entry and keep · scale on exit; y = x ⊙ mask.
-// Scaling the mask once lets the backward be a single product.
-void dropout_forward(const float* x, float* mask, float scale, float* y, int64_t n);
-void dropout_forward_ref(const float* x, float* mask, float scale, float* y, int64_t n);
+struct DropoutMask {
+  uint64_t key = 0;    // the generator's seed
+  uint64_t first = 0;  // its first counter (Generator::reserve)
+  float keep_prob = 1.0f;
+  float scale = 1.0f;  // 1 / keep_prob, or 0 when nothing is kept
+};
 
-// d_x = d_y ⊙ mask, with the mask as dropout_forward left it.
-void dropout_backward(const float* d_y, const float* mask, float* d_x, int64_t n);
-void dropout_backward_ref(const float* d_y, const float* mask, float* d_x, int64_t n);
+// y = x ⊙ mask with mask_i = kept_i ? scale : 0 (a dropped value is x·0, so ±0, or NaN for a
+// non-finite x). The forward with x, the backward with d_y. y may be x.
+void apply_dropout(const DropoutMask& m, const float* x, float* y, int64_t n);
+// Scalar reference: philox4x32 per counter, the same product per value.
+void apply_dropout_ref(const DropoutMask& m, const float* x, float* y, int64_t n);
 
 }  // namespace pm::kernels

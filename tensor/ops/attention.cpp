@@ -1,6 +1,7 @@
 // scaled_dot_product_attention: shape checks, the fused forward, and its hand-written backward
-// directly beneath. This version materialises the full score matrix (B·H, Tq, Tk) and saves the
-// probabilities P (and the scaled dropout mask) for the backward; a tiled version comes later.
+// directly beneath. With autograd (or dropout) it materialises the full score matrix (B·H, Tq, Tk)
+// and saves the probabilities P for the backward (the dropout mask is recomputed, never stored); inference keeps
+// one (batch, head) item's scores at a time per thread, with the same bits.
 // Not here: the head split/merge and projections (nn/ MultiheadAttention), or the GEMM itself.
 //
 // Dimension letters: B batch, H heads, Tq queries, Tk keys, E query/key width, Ev value width.
@@ -61,11 +62,6 @@ Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tens
   const float scale = opts.scale != 0.0f ? opts.scale : 1.0f / std::sqrt(static_cast<float>(E));
   const int64_t BH = B * H;
 
-  // S = scale · q kᵀ, overwritten in place by P.
-  Tensor P = Tensor::empty(Shape{B, H, Tq, Tk});  // (B, H, Tq, Tk)
-  kernels::sgemm_batched(BH, false, true, Tq, Tk, E, scale, q.data(), E, Tq * E, k.data(), E, Tk * E, 0.0f,
-                         P.data(), Tk, Tq * Tk);
-
   // The key padding as an additive row per batch: 0, or -inf for a padded key.
   std::vector<float> pad_add;  // (B, Tk)
   if (kpm.defined()) {
@@ -73,30 +69,57 @@ Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tens
     for (int64_t i = 0; i < B * Tk; ++i)
       pad_add[i] = kpm.data()[i] != 0.0f ? -std::numeric_limits<float>::infinity() : 0.0f;
   }
+  const float* am_data = am.defined() ? am.data() : nullptr;
+  // Row i of item bh (= b·H + h) of S: its mask, padding and causal limit, then the softmax.
+  auto softmax_row = [&](float* s, int64_t bh, int64_t i) {
+    const int64_t b = bh / H;
+    const float* a = am_data ? am_data + (am_shared ? i : bh * Tq + i) * Tk : nullptr;
+    const float* kp = pad_add.empty() ? nullptr : pad_add.data() + b * Tk;
+    kernels::masked_softmax_row(s, a, kp, opts.causal ? std::min(i + 1, Tk) : Tk, Tk);
+  };
+
+  const bool record_it = needs_record({&q, &k, &v});
+  if (!record_it && p == 0.0f) {
+    // Inference: one (batch, head) item at a time per thread, its scores (Tq × Tk, 155 KB at
+    // T 197) in the thread's scratch while they are still in L2, never the whole (B, H, Tq, Tk).
+    // The same GEMMs item by item and the same row softmax as the path below, so the same bits.
+    Tensor O = Tensor::empty(Shape{B, H, Tq, Ev});
+    parallel_for(BH, 1, [&](int64_t lo, int64_t hi) {
+      std::vector<float> scores(static_cast<size_t>(Tq * Tk));
+      for (int64_t bh = lo; bh < hi; ++bh) {
+        float* s = scores.data();
+        kernels::sgemm(false, true, Tq, Tk, E, scale, q.data() + bh * Tq * E, E, k.data() + bh * Tk * E, E, 0.0f, s, Tk);
+        for (int64_t i = 0; i < Tq; ++i) softmax_row(s + i * Tk, bh, i);
+        kernels::sgemm(false, false, Tq, Ev, Tk, 1.0f, s, Tk, v.data() + bh * Tk * Ev, Ev, 0.0f,
+                       O.data() + bh * Tq * Ev, Ev);
+      }
+    });
+    return O;
+  }
+
+  // S = scale · q kᵀ, overwritten in place by P.
+  Tensor P = Tensor::empty(Shape{B, H, Tq, Tk});  // (B, H, Tq, Tk)
+  kernels::sgemm_batched(BH, false, true, Tq, Tk, E, scale, q.data(), E, Tq * E, k.data(), E, Tk * E, 0.0f,
+                         P.data(), Tk, Tq * Tk);
+
   {
     float* s = P.data();
-    const float* am_data = am.defined() ? am.data() : nullptr;
     // Rows of S are independent: each thread masks and normalises its own rows in place.
     parallel_for(BH * Tq, row_grain(Tk), [&](int64_t lo, int64_t hi) {
-      for (int64_t r = lo; r < hi; ++r) {
-        const int64_t i = r % Tq, b = r / Tq / H;
-        const float* a = am_data ? am_data + (am_shared ? i : r) * Tk : nullptr;
-        const float* kp = pad_add.empty() ? nullptr : pad_add.data() + b * Tk;
-        const int64_t n_valid = opts.causal ? std::min(i + 1, Tk) : Tk;
-        kernels::masked_softmax_row(s + r * Tk, a, kp, n_valid, Tk);
-      }
+      for (int64_t r = lo; r < hi; ++r) softmax_row(s + r * Tk, r / Tq, r % Tq);
     });
   }
 
-  const bool record_it = needs_record({&q, &k, &v});
-  // Dropout on P: P_drop = P ⊙ mask · 1/(1-p); p == 1 drops everything (scale 0, not 1/0).
-  Tensor mask, P_drop = P;
-  if (p > 0.0f) {
-    mask = Tensor::empty(P.shape());  // (B, H, Tq, Tk): 1/0, then keep · scale
-    opts.gen->bernoulli(mask.data(), mask.numel(), 1.0f - p);
+  // Dropout on P: P_drop = P ⊙ mask · 1/(1-p); p == 1 drops everything (scale 0, not 1/0). The
+  // mask (B, H, Tq, Tk) is never stored: the forward and the backward recompute it from its counters.
+  const bool dropping = p > 0.0f;
+  const kernels::DropoutMask mask = dropping ? kernels::DropoutMask{opts.gen->seed(), opts.gen->reserve(P.numel()),
+                                                                    1.0f - p, p < 1.0f ? 1.0f / (1.0f - p) : 0.0f}
+                                             : kernels::DropoutMask{};
+  Tensor P_drop = P;
+  if (dropping) {
     if (record_it) P_drop = Tensor::empty(P.shape());  // the backward still needs P itself
-    kernels::dropout_forward(P.data(), mask.data(), p < 1.0f ? 1.0f / (1.0f - p) : 0.0f, P_drop.data(),
-                             P.numel());
+    kernels::apply_dropout(mask, P.data(), P_drop.data(), P.numel());
   }
 
   Tensor O = Tensor::empty(Shape{B, H, Tq, Ev});  // (B, H, Tq, Ev)
@@ -119,9 +142,9 @@ Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tens
          [=](const Tensor& d_O, Grads& g) {
            if (g.needs(2)) {
              Tensor p_drop = P_s;
-             if (mask.defined()) {
+             if (dropping) {
                p_drop = Tensor::empty(P_s.shape());
-               kernels::dropout_backward(P_s.data(), mask.data(), p_drop.data(), P_s.numel());
+               kernels::apply_dropout(mask, P_s.data(), p_drop.data(), P_s.numel());
              }
              Tensor d_v = Tensor::empty(v_shape);  // (B, H, Tk, Ev)
              kernels::sgemm_batched(BH, true, false, Tk, Ev, Tq, 1.0f, p_drop.data(), Tk, Tq * Tk, d_O.data(), Ev,
@@ -132,7 +155,7 @@ Tensor scaled_dot_product_attention(const Tensor& q, const Tensor& k, const Tens
            Tensor d_S = Tensor::empty(P_s.shape());  // (B, H, Tq, Tk): d_P_drop, then d_P, then d_S
            kernels::sgemm_batched(BH, false, true, Tq, Tk, Ev, 1.0f, d_O.data(), Ev, Tq * Ev, v_s.data(), Ev, Tk * Ev,
                                   0.0f, d_S.data(), Tk, Tq * Tk);
-           if (mask.defined()) kernels::dropout_backward(d_S.data(), mask.data(), d_S.data(), d_S.numel());
+           if (dropping) kernels::apply_dropout(mask, d_S.data(), d_S.data(), d_S.numel());
            {
              const float* pp = P_s.data();
              float* ds = d_S.data();

@@ -228,6 +228,35 @@ TEST(Attention, GradcheckFrozenAndTrainableMixes) {
   EXPECT_TRUE(gradcheck(fn, qkv(d, 159, false, true, true), grad_opts()));    // frozen q
 }
 
+// Inference (no graph, no dropout) runs one (batch, head) item's scores at a time per thread;
+// with a graph the whole score tensor is kept for the backward. Both must give the same bits,
+// with every mask, 1 and 2 threads, and an item count below the thread count (B·H = 1: the
+// batched GEMM then cuts the single item among the threads).
+TEST(Attention, InferenceGivesTheRecordedPathsBits) {
+  const Dims shapes[] = {{1, 1, 197, 197, 64, 64}, {2, 3, 5, 17, 33, 3}, {2, 4, 67, 41, 16, 16}};
+  for (const Dims& d : shapes)
+    for (int variant = 0; variant < 4; ++variant)
+      for (int threads : {1, 2}) {
+        set_num_threads(threads);
+        AttentionOptions o;
+        if (variant == 1) o.attn_mask = rand_input(Shape{d.Tq, d.Tk}, 4, false);
+        if (variant == 2) {
+          o.key_padding_mask = Tensor::zeros(Shape{d.B, d.Tk});
+          o.key_padding_mask.data()[d.Tk - 1] = 1.0f;
+          o.attn_mask = rand_input(Shape{d.B, d.H, d.Tq, d.Tk}, 5, false);
+        }
+        if (variant == 3) o.causal = true;
+        auto in = qkv(d, 170);
+        const Tensor recorded = scaled_dot_product_attention(in[0], in[1], in[2], o);
+        ASSERT_NE(recorded.grad_fn(), nullptr);
+        NoGradGuard no_grad;
+        const Tensor inferred = scaled_dot_product_attention(in[0], in[1], in[2], o);
+        EXPECT_EQ(inferred.to_vector(), recorded.to_vector())
+            << "B " << d.B << " H " << d.H << " Tq " << d.Tq << " variant " << variant << ", " << threads << " thread(s)";
+      }
+  set_num_threads(2);
+}
+
 TEST(Attention, SameBitsForOneAndTwoThreads) {
   const Dims d{2, 2, 67, 67, 33, 17};
   std::vector<float> out[2], dq[2], dk[2], dv[2];

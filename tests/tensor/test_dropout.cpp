@@ -3,12 +3,14 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "support/gradcheck.h"
 #include "tensor/kernels/dropout.h"
 #include "tensor/ops/random_ops.h"
 #include "tensor/parallel.h"
+#include "tensor/random.h"
 
 namespace pm {
 namespace {
@@ -16,20 +18,30 @@ namespace {
 using testing::gradcheck;
 using testing::rand_input;
 
-TEST(DropoutKernel, MatchesRef) {
-  for (int64_t n : {1, 3, 17, 33, 129, 197, 263, 512, 70001}) {
-    std::vector<float> x(n), m(n), y(n), m_ref, y_ref(n), dx(n), dx_ref(n);
+// The recomputed mask against the scalar reference and against the stored mask it replaced
+// (Generator::bernoulli on the same counters, scaled, then the product): the same bits, in place
+// too, for lengths around the 64-value blocks, with non-finite and signed-zero inputs.
+TEST(DropoutKernel, RecomputedMaskMatchesTheReferenceAndTheDrawnMask) {
+  for (int64_t n : {1, 3, 17, 33, 63, 64, 65, 129, 197, 263, 512, 70001}) {
+    std::vector<float> x(n), y(n), y_ref(n), drawn(n);
     Generator gen(n);
     gen.normal(x.data(), n);
-    gen.bernoulli(m.data(), n, 0.6f);
-    m_ref = m;
-    kernels::dropout_forward(x.data(), m.data(), 2.5f, y.data(), n);
-    kernels::dropout_forward_ref(x.data(), m_ref.data(), 2.5f, y_ref.data(), n);
-    EXPECT_EQ(m, m_ref) << n;  // one rounding each, in the same order: identical bits
-    EXPECT_EQ(y, y_ref) << n;
-    kernels::dropout_backward(x.data(), m.data(), dx.data(), n);
-    kernels::dropout_backward_ref(x.data(), m.data(), dx_ref.data(), n);
-    EXPECT_EQ(dx, dx_ref) << n;
+    x[0] = -x[0];
+    if (n > 10) x[5] = INFINITY, x[6] = -0.0f, x[7] = NAN;
+    const uint64_t first = gen.reserve(n);
+    const kernels::DropoutMask m{gen.seed(), first, 0.6f, 2.5f};
+    kernels::apply_dropout(m, x.data(), y.data(), n);
+    kernels::apply_dropout_ref(m, x.data(), y_ref.data(), n);
+    gen.set_state(gen.seed(), first);
+    gen.bernoulli(drawn.data(), n, 0.6f);
+    for (int64_t i = 0; i < n; ++i) {
+      const float want = x[i] * (drawn[i] * 2.5f);
+      ASSERT_EQ(std::memcmp(&y[i], &y_ref[i], 4), 0) << "n " << n << " value " << i;
+      ASSERT_EQ(std::memcmp(&y[i], &want, 4), 0) << "n " << n << " value " << i;
+    }
+    std::vector<float> inplace = x;
+    kernels::apply_dropout(m, inplace.data(), inplace.data(), n);
+    EXPECT_EQ(std::memcmp(inplace.data(), y.data(), 4 * n), 0) << n;
   }
 }
 
