@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "tensor/check.h"
+#include "tensor/kernels/transpose16.h"
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
@@ -195,6 +196,29 @@ void pack_panel_nk(const float* S, int64_t N, int64_t K, int64_t ld, int64_t p, 
     }
   }
 }
+// op(A) = Aᵀ of A stored K×M (lda ≥ M) to bf16 pairs, rows [i0, i0+16) of the row-major pair
+// buffer a (row stride k2): for 16 pairs at a time, the pair dwords of 16 consecutive rows from
+// two rows of A (row 2kk and 2kk+1, masked past M and K), then one 16×16 transpose into place.
+// Rows from M on come out zero (the tile's padding).
+void convert_cols16(const float* A, int64_t lda, int64_t M, int64_t K, int64_t k2, int64_t i0, uint32_t* a) {
+  alignas(64) uint32_t tmp[16][16];
+  const __mmask16 m = lanes_below(M - i0);
+  for (int64_t kk0 = 0; kk0 < k2; kk0 += 16) {
+    const int nt = static_cast<int>(std::min<int64_t>(16, k2 - kk0));
+    for (int t = 0; t < nt; ++t) {
+      const int64_t k = 2 * (kk0 + t);
+      const __m512i lo = round_bf16(_mm512_maskz_loadu_epi32(m, A + k * lda + i0));
+      const __m512i hi = k + 1 < K ? round_bf16(_mm512_maskz_loadu_epi32(m, A + (k + 1) * lda + i0)) : _mm512_setzero_si512();
+      _mm512_store_si512(tmp[t], _mm512_or_si512(lo, _mm512_slli_epi32(hi, 16)));
+    }
+    if constexpr (kFastTranspose) {
+      transpose16(reinterpret_cast<const float*>(&tmp[0][0]), 16, nt, reinterpret_cast<float*>(a + i0 * k2 + kk0), k2, nt);
+    } else {
+      for (int s = 0; s < 16; ++s)
+        for (int t = 0; t < nt; ++t) a[(i0 + s) * k2 + kk0 + t] = tmp[t][s];
+    }
+  }
+}
 }  // namespace
 #pragma GCC pop_options
 #endif
@@ -235,19 +259,60 @@ PackedBf16::PackedBf16(const float* W, int64_t N, int64_t K, int64_t ld, Bf16Sou
 
 int64_t PackedBf16::bytes() const { return ceil_div(n_, kPanel) * ceil_div(k_, 2) * 2 * kPanel * 2; }
 
+namespace {
+// The product from A's bf16 pairs a (rows padded to the tile, row stride k2): jobs of 192 rows ×
+// 128 columns, each element a whole-K sum in a fixed order, so the bits do not depend on who runs
+// a job. A long K (a weight gradient's reduction over the batch's rows) goes in blocks of
+// kKBlock pairs, each block's sums added onto C in order, so a B block stays in L2 while the
+// job's row tiles stream past it (whole K measured better up to K 1,024: NOTES.md, version 4).
+void run_tiles(int64_t M, const uint32_t* a, const PackedBf16& W, float beta, float* C, int64_t ldc,
+               const GemmEpilogue* ep, int nth) {
+#if PM_BF16_X86
+  constexpr int64_t kKBlock = 512;
+  const int64_t N = W.N(), k2 = ceil_div(W.K(), 2), mp = ceil_div(M, kMR), np = ceil_div(N, kPanel);
+  const int64_t nkb = k2 > 2 * kKBlock ? ceil_div(k2, kKBlock) : 1, kc = ceil_div(k2, nkb);
+  const float* bias = ep ? ep->bias : nullptr;
+  const int64_t row_groups = ceil_div(mp * kMR, kRowGroup), panel_groups = ceil_div(np, kPanelGroup);
+#pragma omp parallel for num_threads(nth) schedule(dynamic, 1) collapse(2)
+  for (int64_t g = 0; g < row_groups; ++g)
+    for (int64_t h = 0; h < panel_groups; ++h) {
+      const int64_t r_end = std::min(mp, (g + 1) * (kRowGroup / kMR)), q_end = std::min(np, (h + 1) * kPanelGroup);
+      for (int64_t kb = 0; kb < nkb; ++kb) {
+        const int64_t k0 = kb * kc, kl = std::min(kc, k2 - k0);
+        const bool last = kb == nkb - 1;
+        for (int64_t q = h * kPanelGroup; q < q_end; ++q)
+          for (int64_t r = g * (kRowGroup / kMR); r < r_end; ++r) {
+            float* c = C + r * kMR * ldc + q * kPanel;
+            const int64_t rows = std::min<int64_t>(kMR, M - r * kMR), cols = std::min(kPanel, N - q * kPanel);
+            tile(kl, a + r * kMR * k2 + k0, k2, W.data() + (q * k2 + k0) * 2 * kPanel, kb == 0 ? beta : 1.0f,
+                 bias && last ? bias + q * kPanel : nullptr, c, ldc, rows, cols);
+            // The bias went in with the last block's store; the activation follows on the stored tile.
+            if (last && ep && ep->activate)
+              for (int64_t i = 0; i < rows; ++i) unary(ep->act, c + i * ldc, c + i * ldc, cols);
+          }
+      }
+    }
+#else
+  (void)M, (void)a, (void)W, (void)beta, (void)C, (void)ldc, (void)ep, (void)nth;
+#endif
+}
+
+int team(int64_t M, int64_t N, int64_t K) {
+  return !omp_in_parallel() && 2.0 * static_cast<double>(M) * N * K >= kParallelFlops ? omp_get_max_threads() : 1;
+}
+}  // namespace
+
 void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc,
                const GemmEpilogue* ep) {
-  const float* bias = ep ? ep->bias : nullptr;
   const int64_t N = W.N(), K = W.K();
   PM_CHECK(bf16_supported(), "gemm_bf16: this CPU has no AVX512-BF16; use the fp32 path");
   PM_CHECK(M >= 0 && lda >= K && ldc >= N, "gemm_bf16: expected M >= 0, lda >= ", K, ", ldc >= ", N, "; got M=", M,
            " lda=", lda, " ldc=", ldc);
   if (M == 0) return;
 #if PM_BF16_X86
-  const int64_t k2 = ceil_div(K, 2), mp = ceil_div(M, kMR), np = ceil_div(N, kPanel);
+  const int64_t k2 = ceil_div(K, 2), mp = ceil_div(M, kMR);
   uint32_t* a = tls_a.get(mp * kMR * k2);
-  const bool parallel = !omp_in_parallel() && 2.0 * static_cast<double>(M) * N * K >= kParallelFlops;
-  const int nth = parallel ? omp_get_max_threads() : 1;
+  const int nth = team(M, N, K);
 #pragma omp parallel for num_threads(nth) schedule(static)
   for (int64_t i = 0; i < mp * kMR; ++i) {
     if (i < M)
@@ -255,25 +320,27 @@ void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, floa
     else
       std::memset(a + i * k2, 0, static_cast<size_t>(k2) * 4);
   }
-  const int64_t row_groups = ceil_div(mp * kMR, kRowGroup), panel_groups = ceil_div(np, kPanelGroup);
-  // Each job writes its own rectangle of C with whole-K sums: who runs it never changes its bits.
-#pragma omp parallel for num_threads(nth) schedule(dynamic, 1) collapse(2)
-  for (int64_t g = 0; g < row_groups; ++g)
-    for (int64_t h = 0; h < panel_groups; ++h) {
-      const int64_t r_end = std::min(mp, (g + 1) * (kRowGroup / kMR)), q_end = std::min(np, (h + 1) * kPanelGroup);
-      for (int64_t q = h * kPanelGroup; q < q_end; ++q)
-        for (int64_t r = g * (kRowGroup / kMR); r < r_end; ++r) {
-          float* c = C + r * kMR * ldc + q * kPanel;
-          const int64_t rows = std::min<int64_t>(kMR, M - r * kMR), cols = std::min(kPanel, N - q * kPanel);
-          tile(k2, a + r * kMR * k2, k2, W.data() + q * k2 * 2 * kPanel, beta, bias ? bias + q * kPanel : nullptr, c,
-               ldc, rows, cols);
-          // The bias went in with the store; the activation follows on the stored tile.
-          if (ep && ep->activate)
-            for (int64_t i = 0; i < rows; ++i) unary(ep->act, c + i * ldc, c + i * ldc, cols);
-        }
-    }
+  run_tiles(M, a, W, beta, C, ldc, ep, nth);
 #else
-  (void)A, (void)beta, (void)C, (void)bias, (void)ep;
+  (void)A, (void)beta, (void)C, (void)ep;
+#endif
+}
+
+void gemm_bf16_tn(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc) {
+  const int64_t N = W.N(), K = W.K();
+  PM_CHECK(bf16_supported(), "gemm_bf16_tn: this CPU has no AVX512-BF16; use the fp32 path");
+  PM_CHECK(M >= 0 && lda >= M && ldc >= N, "gemm_bf16_tn: expected M >= 0, lda >= ", M, ", ldc >= ", N, "; got M=", M,
+           " lda=", lda, " ldc=", ldc);
+  if (M == 0) return;
+#if PM_BF16_X86
+  const int64_t k2 = ceil_div(K, 2), rows = ceil_div(ceil_div(M, kMR) * kMR, 16) * 16;
+  uint32_t* a = tls_a.get(rows * k2);
+  const int nth = team(M, N, K);
+#pragma omp parallel for num_threads(nth) schedule(static)
+  for (int64_t i0 = 0; i0 < rows; i0 += 16) convert_cols16(A, lda, M, K, k2, i0, a);
+  run_tiles(M, a, W, beta, C, ldc, nullptr, nth);
+#else
+  (void)A, (void)beta, (void)C;
 #endif
 }
 

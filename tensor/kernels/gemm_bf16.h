@@ -47,6 +47,11 @@ class PackedBf16 {
 void gemm_bf16(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc,
                const GemmEpilogue* ep = nullptr);
 
+// C (M×N) = Aᵀ · Wᵀ + beta·C with A stored K×M (lda ≥ M): a linear layer's weight gradient
+// d_w = d_yᵀ·x, with x packed as a kKN source. A's transpose is rounded to bf16 pairs as it is
+// packed (16×16 blocks); a long K runs in blocks whose sums reach C in order, as in gemm_bf16.
+void gemm_bf16_tn(int64_t M, const float* A, int64_t lda, const PackedBf16& W, float beta, float* C, int64_t ldc);
+
 // Scalar reference: A and W rounded to bf16 the same way, products summed in double. For tests.
 void gemm_bf16_ref(int64_t M, int64_t N, int64_t K, const float* A, int64_t lda, const float* W, int64_t ldw,
                    float beta, float* C, int64_t ldc, const float* bias = nullptr);

@@ -237,7 +237,12 @@ Tensor linear_impl(const Tensor& x, const Tensor& w, const Tensor& b, const kern
     }
     if (g.needs(1)) {  // d_w (O, I) = d_yᵀ (O, N) · x (N, I)
       Tensor d_w = Tensor::empty(Shape{O, I});
-      gemm(true, false, O, I, N, d_y.data(), O, x_saved.data(), I, 0.0f, d_w.data(), I);
+      if (bf16) {  // x (N, I) is the product's K×N operand as it stands
+        const kernels::PackedBf16 px(x_saved.data(), I, N, I, kernels::Bf16Source::kKN);
+        kernels::gemm_bf16_tn(O, d_y.data(), O, px, 0.0f, d_w.data(), I);
+      } else {
+        gemm(true, false, O, I, N, d_y.data(), O, x_saved.data(), I, 0.0f, d_w.data(), I);
+      }
       g.set(1, d_w);
     }
     if (g.needs(2)) {  // d_b (O) = column sums of d_y

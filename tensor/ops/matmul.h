@@ -45,11 +45,11 @@ class PrecisionScope {
 };
 
 // Training precision of linear() where it records a graph (kFp32 unless a scope says otherwise).
-// With kBf16, a linear layer whose weight is at least 16×16 runs its forward product and its input
-// gradient d_x = d_y·w on the bf16 kernel: the weight is rounded and packed at each call (so it
-// follows the optimizer), the activations as they are read, and the products accumulate in fp32.
-// The weight and bias gradients (d_w = d_yᵀ·x, a reduction over every row of the batch, and d_b)
-// stay fp32, as do the master weights, AdamW's state and every op that is not a linear layer.
+// With kBf16, a linear layer whose weight is at least 16×16 runs its three products on the bf16
+// kernel: the forward, the input gradient d_x = d_y·w and the weight gradient d_w = d_yᵀ·x (a
+// reduction over every row of the batch, in K blocks). The weight (it changes every step) and x
+// are rounded and packed at each call, the other operand as it is read; products accumulate in
+// fp32. d_b, the master weights, AdamW's state and every op that is not a linear layer stay fp32.
 // While alive on this thread (nested scopes restore the outer one's choice on exit); throws for
 // bf16 without AVX512-BF16.
 class TrainPrecisionScope {

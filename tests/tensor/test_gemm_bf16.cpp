@@ -119,6 +119,50 @@ TEST(GemmBf16, MatchesTheReferenceOnEveryEdge) {
   }
 }
 
+// gemm_bf16_tn (a weight gradient d_w = d_yᵀ·x: A stored K×M, B a kKN pack) against the
+// reference on the explicit transpose, and gemm_bf16 beside it, on shapes whose K runs in blocks
+// (K > 2,048) and ones whose does not, with edges in M, N and K, a row stride, beta, and the same
+// bits with 1 or 2 threads. Tolerance as above (fp32 accumulation, per block and across blocks).
+TEST(GemmBf16, TransposedAAndLongKMatchTheReference) {
+  if (!bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
+  for (const Shape3 s : {Shape3{70, 130, 2101, 3, 0}, Shape3{13, 64, 4100, 0, 0.5f}, Shape3{193, 33, 31, 5, -1.0f},
+                         Shape3{1, 1, 1, 0, 0}}) {
+    const int64_t lda = s.M + s.pad, ldc = s.N + s.pad;
+    const std::vector<float> At = randn(s.K * lda, 30), X = randn(s.K * s.N, 31), C0 = randn(s.M * ldc, 32);
+    std::vector<float> A(static_cast<size_t>(s.M * s.K)), Wt(static_cast<size_t>(s.N * s.K));  // the explicit transposes
+    for (int64_t k = 0; k < s.K; ++k) {
+      for (int64_t i = 0; i < s.M; ++i) A[i * s.K + k] = At[k * lda + i];
+      for (int64_t j = 0; j < s.N; ++j) Wt[j * s.K + k] = X[k * s.N + j];
+    }
+    std::vector<float> want = C0;
+    gemm_bf16_ref(s.M, s.N, s.K, A.data(), s.K, Wt.data(), s.K, s.beta, want.data(), ldc);
+    const PackedBf16 px(X.data(), s.N, s.K, s.N, Bf16Source::kKN);
+    std::vector<float> got[2];
+    for (int threads : {1, 2}) {
+      set_num_threads(threads);
+      got[threads - 1] = C0;
+      gemm_bf16_tn(s.M, At.data(), lda, px, s.beta, got[threads - 1].data(), ldc);
+    }
+    EXPECT_EQ(got[0], got[1]) << "M=" << s.M << " K=" << s.K;
+    std::vector<float> plain = C0;  // gemm_bf16 on A itself: the same products
+    gemm_bf16(s.M, A.data(), s.K, px, s.beta, plain.data(), ldc);
+    for (int64_t i = 0; i < s.M; ++i) {
+      double scale = 0;
+      for (int64_t k = 0; k < s.K; ++k) scale += std::abs(A[i * s.K + k]) * 3.0;
+      for (int64_t j = 0; j < ldc; ++j) {
+        const float c0 = C0[i * ldc + j];
+        if (j >= s.N) {
+          ASSERT_EQ(got[1][i * ldc + j], c0) << "the padding of C is not written";
+          continue;
+        }
+        const double tol = 1e-5 * (scale + std::abs(s.beta * c0)) + 1e-30;
+        ASSERT_NEAR(got[1][i * ldc + j], want[i * ldc + j], tol) << "M=" << s.M << " K=" << s.K << " at " << i << "," << j;
+        ASSERT_NEAR(plain[i * ldc + j], want[i * ldc + j], tol) << "gemm_bf16, M=" << s.M << " K=" << s.K;
+      }
+    }
+  }
+}
+
 TEST(GemmBf16, SameBitsWithOneOrTwoThreads) {
   if (!bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
   const int64_t M = 394, N = 1024, K = 512;

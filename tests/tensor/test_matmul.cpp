@@ -233,10 +233,10 @@ TEST(Linear, FusedActivationGivesTheTwoOpsBits) {
   }
 }
 
-// bf16 training (TrainPrecisionScope): the forward and d_x on the bf16 kernel, against the
+// bf16 training (TrainPrecisionScope): the forward, d_x and d_w on the bf16 kernel, against the
 // reference that rounds the same operands and sums in double (tolerance as in test_gemm_bf16.cpp:
-// fp32 accumulation over K terms, 1e-5 of Σ|a·b| plus |bias|); d_w and d_b the fp32 bits.
-TEST(Linear, Bf16TrainingRunsTheForwardAndInputGradientInBf16) {
+// fp32 accumulation over K terms, 1e-5 of Σ|a·b| plus |bias|); d_b the fp32 bits.
+TEST(Linear, Bf16TrainingRunsTheForwardAndBothGradientProductsInBf16) {
   if (!kernels::bf16_supported()) GTEST_SKIP() << "no AVX512-BF16 on this CPU";
   const int64_t R = 3 * 67, I = 129, O = 263;
   Tensor x = rand_input(Shape{3, 67, I}, 60), w = rand_input(Shape{O, I}, 61), b = rand_input(Shape{O}, 62);
@@ -266,10 +266,16 @@ TEST(Linear, Bf16TrainingRunsTheForwardAndInputGradientInBf16) {
       for (int64_t o = 0; o < O; ++o) s += rnd(rs[i * O + o]) * rnd(ws[o * I + k]), mag += std::abs(rs[i * O + o] * ws[o * I + k]);
       ASSERT_NEAR(b16[1][i * I + k], s, 1e-5 * mag) << "d_x row " << i << " col " << k;
     }
+  for (int64_t o = 0; o < O; ++o)
+    for (int64_t k = 0; k < I; ++k) {
+      double s = 0, mag = 0;
+      for (int64_t i = 0; i < R; ++i) s += rnd(rs[i * O + o]) * rnd(xs[i * I + k]), mag += std::abs(rs[i * O + o] * xs[i * I + k]);
+      ASSERT_NEAR(b16[2][o * I + k], s, 1e-5 * mag) << "d_w row " << o << " col " << k;
+    }
   EXPECT_NE(b16[0], f32[0]);  // bf16 really ran
   EXPECT_NE(b16[1], f32[1]);
-  EXPECT_EQ(b16[2], f32[2]);  // d_w = rᵀ·x and d_b: fp32, the same bits
-  EXPECT_EQ(b16[3], f32[3]);
+  EXPECT_NE(b16[2], f32[2]);
+  EXPECT_EQ(b16[3], f32[3]);  // d_b: fp32 column sums, the same bits
   // A weight under 16 wide stays fp32 (the canon head), and so does a forward without a graph.
   const Tensor w_small = rand_input(Shape{4, I}, 64);
   const TrainPrecisionScope scope(Precision::kBf16);
