@@ -138,8 +138,8 @@ void BM_mdm_forward_bf16(benchmark::State& state) {
 }
 BENCHMARK(BM_mdm_forward_bf16)->ArgName("B")->Arg(2)->Arg(64)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// precision: the linear layers' forward and input gradients (TrainPrecisionScope, train prior
-// --precision); weight gradients, AdamW and everything else stay fp32.
+// precision: the linear layers' three products (TrainPrecisionScope, train prior --precision);
+// master weights, AdamW and everything else stay fp32.
 void mdm_train_step(benchmark::State& state, pm::Precision precision) {
   if (precision == pm::Precision::kBf16 && !pm::kernels::bf16_supported()) {
     state.SkipWithError("no AVX512-BF16 on this CPU");

@@ -55,8 +55,8 @@ void add_train(CLI::App& app) {
   prior->add_option("--text-dim", o->model.clip_dim, "Width of the text embedding")->capture_default_str();
   prior->add_option("--diffusion-steps", o->diffusion.steps, "Diffusion steps")->capture_default_str();
   prior->add_option("--noise-schedule", o->diffusion.schedule, "cosine or linear")->capture_default_str();
-  prior->add_option("--precision", o->precision, "The linear layers' forward and input gradients: fp32 (exact) or bf16 "
-                                                "(AVX512-BF16, fp32 accumulation; weight gradients and AdamW stay fp32)")
+  prior->add_option("--precision", o->precision, "The linear layers' products (forward and both gradients): fp32 (exact) or bf16 "
+                                                "(AVX512-BF16 products, fp32 accumulation; master weights and AdamW stay fp32)")
       ->capture_default_str()
       ->check(CLI::IsMember({"fp32", "bf16"}));
   add_clip_option(prior);
@@ -89,8 +89,8 @@ void add_train(CLI::App& app) {
   ctl->add_option("--lr", f->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--save-every", f->save_every, "Checkpoint every N steps")->capture_default_str()->check(CLI::PositiveNumber);
   ctl->add_option("--seed", f->seed, "Seed of every random draw")->capture_default_str();
-  ctl->add_option("--precision", f->precision, "The linear layers' forward and input gradients: fp32 (exact) or bf16 "
-                                                "(AVX512-BF16, fp32 accumulation; weight gradients and AdamW stay fp32)")
+  ctl->add_option("--precision", f->precision, "The linear layers' products (forward and both gradients): fp32 (exact) or bf16 "
+                                                "(AVX512-BF16 products, fp32 accumulation; master weights and AdamW stay fp32)")
       ->capture_default_str()
       ->check(CLI::IsMember({"fp32", "bf16"}));
   ctl->add_option("--ema", f->ema, "Decay of an exponential moving average of the weights (0: off), as train prior's")
@@ -164,8 +164,8 @@ void add_train(CLI::App& app) {
                                                            "(AVX512-BF16: faster; the block's own precision is --precision)")
       ->capture_default_str()
       ->check(CLI::IsMember({"fp32", "bf16"}));
-  com->add_option("--precision", m->precision, "The linear layers' forward and input gradients: fp32 (exact) or bf16 "
-                                                "(AVX512-BF16, fp32 accumulation; weight gradients and AdamW stay fp32)")
+  com->add_option("--precision", m->precision, "The linear layers' products (forward and both gradients): fp32 (exact) or bf16 "
+                                                "(AVX512-BF16 products, fp32 accumulation; master weights and AdamW stay fp32)")
       ->capture_default_str()
       ->check(CLI::IsMember({"fp32", "bf16"}));
   com->add_option("--max-train", m->max_train, "Train on the first N sequences only, with their mirrors (0: all)")

@@ -34,7 +34,7 @@ struct ComMdmTrainOptions {
   // --precision bf16 sampling; AVX512-BF16 only).
   std::string prior_precision = "fp32";
   // The block's (and output_process's) linear layers in training, as train prior's --precision:
-  // "fp32" (exact) or "bf16" (forward and input gradients on AVX512-BF16, weight gradients fp32).
+  // "fp32" (exact) or "bf16" (their products on AVX512-BF16, master weights and AdamW fp32).
   std::string precision = "fp32";
   int64_t max_train = 0;   // use only the first N sequences (0: all)
   int64_t prefix = 20;     // prefix mode: known frames after the canon frame

@@ -56,8 +56,8 @@ struct PriorTrainOptions {
   // and the live weights travel in the optimizer group as "live.<name>". A resumed run may switch
   // it on (the average starts from that step's weights, recorded as ema_start), not change or drop it.
   double ema = 0.0;
-  // The linear layers' forward products and input gradients: "fp32" (exact, the default) or
-  // "bf16" (AVX512-BF16, fp32 accumulation; weight gradients, master weights and AdamW stay fp32:
+  // The linear layers' products (forward, input and weight gradients): "fp32" (exact, the default)
+  // or "bf16" (AVX512-BF16, fp32 accumulation; master weights and AdamW stay fp32:
   // TrainPrecisionScope, tensor/ops/matmul.h). Recorded when bf16; resuming with the other is refused.
   std::string precision = "fp32";
   ProgressFn progress;
