@@ -3,8 +3,6 @@
 #include "tensor/random.h"
 
 #include <cmath>
-#include <cstddef>
-#include <type_traits>
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -91,29 +89,38 @@ void philox4x32_16(uint64_t first, uint64_t key, uint32_t (&w)[4][16]) {
 #endif
 }
 
+void philox_keep16(uint64_t first, uint64_t key, float keep_prob, uint16_t (&keep)[4]) {
+  uint32_t w[4][16];
+  philox4x32_16(first, key, w);
+#if defined(__AVX512F__)
+  // w >> 8 converts to float exactly, so these are philox_unit's comparisons.
+  const __m512 p = _mm512_set1_ps(keep_prob), unit = _mm512_set1_ps(1.0f / 16777216.0f);
+  for (int j = 0; j < 4; ++j) {
+    const __m512 u = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srli_epi32(_mm512_loadu_si512(w[j]), 8)), unit);
+    keep[j] = _mm512_cmp_ps_mask(u, p, _CMP_LT_OQ);
+  }
+#else
+  for (int j = 0; j < 4; ++j) {
+    keep[j] = 0;
+    for (int i = 0; i < 16; ++i) keep[j] |= static_cast<uint16_t>(philox_unit(w[j][i]) < keep_prob) << i;
+  }
+#endif
+}
+
 namespace {
 // Calls f(counter_index, words) for each counter covering n values; value i uses word i % 4 of
 // counter i / 4. Parallel over counters: each counter's words depend only on its index. With
-// AVX-512, 16 counters at a time (the scalar block was 5 % of a training step, for its dropout);
-// `block(c, w)`, if given, takes 16 whole counters from c (values 4c .. 4c + 63 all below n) at once.
-template <class F, class Block = std::nullptr_t>
-void for_counters(uint64_t first, uint64_t key, int64_t n, F&& f, Block&& block = nullptr) {
+// AVX-512, 16 counters at a time (the scalar block was 5 % of a training step, for its dropout).
+template <class F>
+void for_counters(uint64_t first, uint64_t key, int64_t n, F&& f) {
   const int64_t counters = (n + 3) / 4;
   parallel_for(counters, 4096, [&](int64_t lo, int64_t hi) {
     int64_t c = lo;
-#if defined(__AVX512F__)
-    uint32_t w[4][kLanes];
-    for (; c + kLanes <= hi; c += kLanes) {
-      philox16(first + static_cast<uint64_t>(c), key, w);
-      if constexpr (!std::is_same_v<std::decay_t<Block>, std::nullptr_t>) {
-        if (4 * (c + kLanes) <= n) {
-          block(c, w);
-          continue;
-        }
-      }
-      for (int64_t i = 0; i < kLanes; ++i) f(c + i, std::array<uint32_t, 4>{w[0][i], w[1][i], w[2][i], w[3][i]});
+    uint32_t w[4][16];
+    for (; c + 16 <= hi; c += 16) {
+      philox4x32_16(first + static_cast<uint64_t>(c), key, w);
+      for (int64_t i = 0; i < 16; ++i) f(c + i, std::array<uint32_t, 4>{w[0][i], w[1][i], w[2][i], w[3][i]});
     }
-#endif
     for (; c < hi; ++c) f(c, philox4x32(first + static_cast<uint64_t>(c), 0, key));
   });
 }
@@ -145,27 +152,23 @@ void Generator::uniform(float* out, int64_t n) {
 }
 
 void Generator::bernoulli(float* out, int64_t n, float keep_prob) {
-  auto one = [&](int64_t c, std::array<uint32_t, 4> w) {
-    for (int j = 0; j < 4 && 4 * c + j < n; ++j) out[4 * c + j] = to_unit(w[j]) < keep_prob ? 1.0f : 0.0f;
-  };
-#if defined(__AVX512F__)
-  // The same comparison as `one` on 16 words at a time (w >> 8 converts exactly), then the words
-  // interleaved back into value order.
-  auto block = [&](int64_t c, const uint32_t (&w)[4][kLanes]) {
-    alignas(64) float v[4][kLanes];
-    const __m512 keep = _mm512_set1_ps(keep_prob), unit = _mm512_set1_ps(1.0f / 16777216.0f);
-    for (int j = 0; j < 4; ++j) {
-      const __m512 u = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srli_epi32(_mm512_loadu_si512(w[j]), 8)), unit);
-      _mm512_store_ps(v[j], _mm512_maskz_mov_ps(_mm512_cmp_ps_mask(u, keep, _CMP_LT_OQ), _mm512_set1_ps(1.0f)));
+  const uint64_t first = take(n), key = seed_;
+  const int64_t blocks = n / 64;
+  // 16 counters (64 values) at a time where whole, 256 blocks (16k values) a chunk at least;
+  // each thread writes its own values.
+  parallel_for(blocks, 256, [&](int64_t lo, int64_t hi) {
+    for (int64_t blk = lo; blk < hi; ++blk) {
+      uint16_t keep[4];
+      philox_keep16(first + static_cast<uint64_t>(16 * blk), key, keep_prob, keep);
+      float* o = out + 64 * blk;
+      for (int i = 0; i < 16; ++i)
+        for (int j = 0; j < 4; ++j) o[4 * i + j] = (keep[j] >> i) & 1 ? 1.0f : 0.0f;
     }
-    float* o = out + 4 * c;
-    for (int64_t i = 0; i < kLanes; ++i)
-      for (int j = 0; j < 4; ++j) o[4 * i + j] = v[j][i];
-  };
-  for_counters(take(n), seed_, n, one, block);
-#else
-  for_counters(take(n), seed_, n, one);
-#endif
+  });
+  for (int64_t c = 16 * blocks; 4 * c < n; ++c) {
+    const auto w = philox4x32(first + static_cast<uint64_t>(c), 0, key);
+    for (int j = 0; j < 4 && 4 * c + j < n; ++j) out[4 * c + j] = to_unit(w[j]) < keep_prob ? 1.0f : 0.0f;
+  }
 }
 
 uint64_t Generator::next_u64() {

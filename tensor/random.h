@@ -15,6 +15,10 @@ std::array<uint32_t, 4> philox4x32(uint64_t counter_lo, uint64_t counter_hi, uin
 void philox4x32_16(uint64_t first, uint64_t key, uint32_t (&w)[4][16]);
 // A uniform float in [0, 1) from a word: its top 24 bits · 2⁻²⁴ (what uniform and bernoulli use).
 inline float philox_unit(uint32_t w) { return static_cast<float>(w >> 8) * (1.0f / 16777216.0f); }
+// Bernoulli(keep_prob) on the 64 values of 16 consecutive counters from first: bit i of keep[j]
+// is set when value 4i + j is kept, i.e. philox_unit(word j of counter first + i) < keep_prob.
+// What Generator::bernoulli writes as 1/0 and dropout's unstored mask applies (AVX-512 compares).
+void philox_keep16(uint64_t first, uint64_t key, float keep_prob, uint16_t (&keep)[4]);
 
 class Generator {
  public:

@@ -31,16 +31,11 @@ void apply_dropout(const DropoutMask& m, const float* x, float* y, int64_t n) {
     for (int64_t blk = lo; blk < hi; ++blk) {
       const int64_t c0 = 16 * blk, v0 = 64 * blk;
 #if defined(__AVX512F__) && defined(__BMI2__)
-      uint32_t w[4][16];
-      philox4x32_16(m.first + static_cast<uint64_t>(c0), m.key, w);
-      // keep bit 4i + j for word j of counter i: the four words' compare masks, interleaved.
-      const __m512 keep = _mm512_set1_ps(m.keep_prob), unit = _mm512_set1_ps(1.0f / 16777216.0f);
+      uint16_t keep[4];
+      philox_keep16(m.first + static_cast<uint64_t>(c0), m.key, m.keep_prob, keep);
+      // keep bit 4i + j for word j of counter i: the four words' masks, interleaved.
       uint64_t bits = 0;
-      for (int j = 0; j < 4; ++j) {
-        const __m512 u = _mm512_mul_ps(_mm512_cvtepi32_ps(_mm512_srli_epi32(_mm512_loadu_si512(w[j]), 8)), unit);
-        const uint64_t kj = _mm512_cmp_ps_mask(u, keep, _CMP_LT_OQ);
-        bits |= _pdep_u64(kj, 0x1111111111111111ull << j);
-      }
+      for (int j = 0; j < 4; ++j) bits |= _pdep_u64(keep[j], 0x1111111111111111ull << j);
       const __m512 scale = _mm512_set1_ps(m.scale), zero = _mm512_setzero_ps();
       for (int v = 0; v < 4; ++v) {
         const __m512 xv = _mm512_loadu_ps(x + v0 + 16 * v);

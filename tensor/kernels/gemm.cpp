@@ -164,19 +164,18 @@ void pack_a(const Problem& p, int64_t i0, int64_t mc, int64_t k0, int64_t kl, in
     float* d = dst + r * kl * kMR;
     const int64_t row0 = i0 + r * kMR;
     const int64_t rows = std::min<int64_t>(kMR, mc - r * kMR);
-    {  // op(A)(i, k) = A[i, k]: a transpose, 16 k at a time while MR ≤ 16, then row by row.
-      int64_t k = 0;
-      if (kFastTranspose && kMR <= 16)
-        for (; k + 16 <= kl; k += 16)
-          transpose16(p.A + row0 * p.lda + k0 + k, p.lda, static_cast<int>(rows), d + k * kMR, kMR, kMR);
-      if (k == kl) continue;
-      for (int64_t i = 0; i < rows; ++i) {
-        const float* s = p.A + (row0 + i) * p.lda + k0;
-        for (int64_t kk = k; kk < kl; ++kk) d[kk * kMR + i] = s[kk];
-      }
-      for (int64_t i = rows; i < kMR; ++i)
-        for (int64_t kk = k; kk < kl; ++kk) d[kk * kMR + i] = 0.0f;
+    // op(A)(i, k) = A[i, k]: a transpose, 16 k at a time while MR ≤ 16, then row by row.
+    int64_t k = 0;
+    if (kFastTranspose && kMR <= 16)
+      for (; k + 16 <= kl; k += 16)
+        transpose16(p.A + row0 * p.lda + k0 + k, p.lda, static_cast<int>(rows), d + k * kMR, kMR, kMR);
+    if (k == kl) continue;
+    for (int64_t i = 0; i < rows; ++i) {
+      const float* s = p.A + (row0 + i) * p.lda + k0;
+      for (int64_t kk = k; kk < kl; ++kk) d[kk * kMR + i] = s[kk];
     }
+    for (int64_t i = rows; i < kMR; ++i)
+      for (int64_t kk = k; kk < kl; ++kk) d[kk * kMR + i] = 0.0f;
   }
 }
 
