@@ -85,6 +85,7 @@ void add_eval(CLI::App& app) {
   prior->add_option("--mm-repeats", o->e.mm_repeats, "Samples per multimodality prompt")->capture_default_str();
   prior->add_option("--steps", o->e.steps, "Sampling steps (0: the model's default)")->capture_default_str();
   prior->add_option("--guidance", o->e.guidance, "Classifier-free guidance scale")->capture_default_str();
+  add_plant_feet_option(prior, o->e.foot);
   prior->add_option("--batch", o->e.batch, "Prompts per sampling batch")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--seed", o->e.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
   prior->add_option("--json", o->f.json, "Also write the scores as JSON here");

@@ -68,6 +68,14 @@ void add_output_options(CLI::App* cmd, MotionOutputs& out) {
   cmd->add_option("--npy", out.npy, "Also write joints as .npy");
 }
 
+void add_plant_feet_option(CLI::App* cmd, infer::FootGuidanceOptions& foot) {
+  foot.from_step = kPlantFeetSteps;
+  cmd->add_option("--plant-feet", foot.from_step,
+                  "Hold feet still where they touch the floor, in the last N sampling steps (0: off)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+}
+
 void add_generate(CLI::App& app) {
   struct Opts {
     infer::GenerateOptions g;
@@ -84,8 +92,9 @@ void add_generate(CLI::App& app) {
   cmd->add_option("--frames", o->frames, "Length in frames")->excludes(sec);
   cmd->add_option("--samples", o->g.samples, "Samples per prompt")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--seed", o->g.seed, "Random seed")->capture_default_str();
-  cmd->add_option("--steps", o->g.steps, "Sampling steps (respaced; 0: the model's full process)")->capture_default_str();
+  cmd->add_option("--steps", o->g.steps, "Sampling steps (respaced; 0: the model's default)")->capture_default_str();
   cmd->add_option("--guidance", o->g.guidance, "Classifier-free guidance scale")->capture_default_str();
+  add_plant_feet_option(cmd, o->g.foot);
   cmd->add_option("--model", o->model, "Prior checkpoint (.h5)")->capture_default_str();
   add_output_options(cmd, o->out);
   add_clip_option(cmd);

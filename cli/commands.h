@@ -10,6 +10,7 @@
 
 #include "data/motion_file.h"
 #include "infer/double_take.h"
+#include "infer/foot_guidance.h"
 #include "nn/mdm.h"
 
 namespace pm::cli {
@@ -58,6 +59,11 @@ void warn_unknown_words(const std::vector<std::string>& unknown);
 // --skip-steps, --soft-mask code|paper (into *mask; apply it with soft_mask_from), --m-hard, --m-soft.
 void add_double_take_options(CLI::App* cmd, infer::DoubleTakeOptions& d, std::string& mask);
 infer::SoftMask soft_mask_from(const std::string& mask);
+
+// --plant-feet N of the sampling commands that plant feet (infer/foot_guidance.h): the last N
+// sampling steps, kPlantFeetSteps unless given; 0: off (the original's sampler).
+constexpr int64_t kPlantFeetSteps = 10;
+void add_plant_feet_option(CLI::App* cmd, infer::FootGuidanceOptions& foot);
 
 // --out (required), --html, --bvh, --npy of the sampling commands.
 struct MotionOutputs {

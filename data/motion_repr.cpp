@@ -284,8 +284,22 @@ Tensor joints_to_features(const Tensor& joints, const FeatureOptions& opt, Tenso
 
 namespace {
 
-// recover_root_rot_pos for one clip: yaw quaternions (cos θ, 0, sin θ, 0) with θ the shifted
-// cumulative sum of feature[0], and root positions from the de-rotated, integrated velocities.
+void check_features(const Tensor& features, const char* fn) {
+  PM_CHECK(features.defined(), fn, ": expected features (..., T, 263), got an undefined tensor");
+  const Shape& s = features.shape();
+  PM_CHECK(s.ndim() >= 2 && s[s.ndim() - 1] == kFeatures, fn, ": expected features of shape (..., T, 263), got ", s);
+}
+
+Shape joints_shape(const Shape& feature_shape) {
+  Shape out;
+  for (int i = 0; i + 1 < feature_shape.ndim(); ++i) out.push_back(feature_shape[i]);
+  out.push_back(kJoints);
+  out.push_back(3);
+  return out;
+}
+
+}  // namespace
+
 void recover_root(const float* d, int64_t T, std::vector<Quat>& r_rot, std::vector<Vec3>& r_pos) {
   r_rot.resize(static_cast<size_t>(T));
   r_pos.resize(static_cast<size_t>(T));
@@ -302,22 +316,6 @@ void recover_root(const float* d, int64_t T, std::vector<Quat>& r_rot, std::vect
     r_pos[t] = {pos[0], row[feat::kRootY], pos[2]};
   }
 }
-
-void check_features(const Tensor& features, const char* fn) {
-  PM_CHECK(features.defined(), fn, ": expected features (..., T, 263), got an undefined tensor");
-  const Shape& s = features.shape();
-  PM_CHECK(s.ndim() >= 2 && s[s.ndim() - 1] == kFeatures, fn, ": expected features of shape (..., T, 263), got ", s);
-}
-
-Shape joints_shape(const Shape& feature_shape) {
-  Shape out;
-  for (int i = 0; i + 1 < feature_shape.ndim(); ++i) out.push_back(feature_shape[i]);
-  out.push_back(kJoints);
-  out.push_back(3);
-  return out;
-}
-
-}  // namespace
 
 Tensor recover_from_ric(const Tensor& features) {
   check_features(features, "recover_from_ric");

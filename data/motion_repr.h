@@ -3,6 +3,8 @@
 // (no autograd needed here). Shapes: joints (T, 22, 3) in metres, y up; features (T-1, 263).
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
@@ -25,6 +27,13 @@ struct FeatureOptions {
 // describe (what `new_joints/` holds). Throws with a clear message when the facing direction is
 // undefined (the across vector is zero: shoulder width equal to hip width) or shapes are wrong.
 Tensor joints_to_features(const Tensor& joints, const FeatureOptions& opt = {}, Tensor* canonical_joints = nullptr);
+
+// recover_root_rot_pos for one clip's features (T rows of 263): yaw quaternions (cos θ, 0, sin θ, 0)
+// with θ the shifted cumulative sum of feature[0], and root positions from the de-rotated,
+// integrated velocities (y: the root height feature). Joint j's world position at frame t is
+// qrot(qinv(r_rot[t]), its ric position) plus r_pos[t]'s x and z.
+struct Quat;  // data/quaternion.h
+void recover_root(const float* clip, int64_t T, std::vector<Quat>& r_rot, std::vector<std::array<double, 3>>& r_pos);
 
 // recover_from_ric: un-normalised features (..., T, 263) -> joints (..., T, 22, 3).
 Tensor recover_from_ric(const Tensor& features);

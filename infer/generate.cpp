@@ -2,6 +2,7 @@
 #include "infer/generate.h"
 
 #include <algorithm>
+#include <memory>
 
 #include "data/motion_repr.h"
 #include "data/skeleton.h"
@@ -64,11 +65,17 @@ data::MotionFile generate(const nn::Mdm& model, const GenerateOptions& opt, std:
   Tensor text = model.encode_text(row_texts, unknown);  // once per prompt, not per step
   GaussianDiffusion diffusion(model_diffusion(model, opt.steps));
   GuidedDenoiser denoiser(model, text, std::vector<float>(B, opt.guidance), lengths);
+  std::unique_ptr<FootGuidedDenoiser> foot;
+  if (opt.foot.from_step > 0) {  // at most every step: --plant-feet 10 with --steps 5 plants in all five
+    FootGuidanceOptions fo = opt.foot;
+    fo.from_step = std::min(fo.from_step, diffusion.num_steps());
+    foot = std::make_unique<FootGuidedDenoiser>(denoiser, diffusion, mean, std, lengths, fo);
+  }
   Generator gen(opt.seed);
   SampleOptions so;
   so.gen = &gen;
   so.progress = opt.progress;
-  Tensor z = sample(diffusion, denoiser, Shape{B, T, F}, so);  // (B, T, F), normalised
+  Tensor z = sample(diffusion, foot ? static_cast<Denoiser&>(*foot) : denoiser, Shape{B, T, F}, so);  // (B, T, F), normalised
 
   data::MotionFile mf;
   mf.features = data::denormalize(z, mean, std);

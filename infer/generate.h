@@ -9,6 +9,7 @@
 
 #include "data/motion_file.h"
 #include "infer/diffusion.h"
+#include "infer/foot_guidance.h"
 #include "nn/mdm.h"
 #include "tensor/progress.h"
 
@@ -21,6 +22,7 @@ struct GenerateOptions {
   float guidance = 2.5f;        // 1: the conditional model alone; 0: unconditional
   int64_t steps = 0;            // respaced sampling steps; 0: the model's default (model_diffusion)
   uint64_t seed = 0;
+  FootGuidanceOptions foot;     // foot planting (infer/foot_guidance.h); from_step 0: off
   ProgressFn progress;
 };
 

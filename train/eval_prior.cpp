@@ -101,6 +101,7 @@ PriorEvalResult evaluate_prior(const nn::Mdm& model, const Evaluator& evaluator,
   PriorEvalResult r;
   r.reference = static_cast<int64_t>(r_idx.size());
   r.steps = infer::GaussianDiffusion(infer::model_diffusion(model, opt.steps)).num_steps();
+  r.plant_feet = opt.foot.from_step;
   r.real = score_set(evaluator, prompts.features, prompts.lengths, labels, ref_embedding, opt.diversity_pairs, opt.seed + 1);
 
   // Generation: P's prompts once each, then the multimodality prompts mm_repeats times, in batches.
@@ -139,6 +140,7 @@ PriorEvalResult evaluate_prior(const nn::Mdm& model, const Evaluator& evaluator,
     g.samples = jobs[k].samples;
     g.steps = opt.steps;
     g.guidance = opt.guidance;
+    g.foot = opt.foot;
     g.seed = opt.seed * 1000003 + k;
     const int64_t rows = static_cast<int64_t>(g.texts.size()) * g.samples;
     if (opt.progress)
@@ -182,7 +184,7 @@ nlohmann::json PriorEvalResult::to_json() const {
   };
   const nlohmann::json g = gates_json(gates);
   return {{"real", set(real)},        {"generated", set(generated)}, {"reference_count", reference},
-          {"sampling_steps", steps},  {"sampling_seconds", seconds}, {"unknown_words", unknown_words},
+          {"sampling_steps", steps},  {"plant_feet_steps", plant_feet}, {"sampling_seconds", seconds}, {"unknown_words", unknown_words},
           {"gates", g}};
 }
 
@@ -197,10 +199,12 @@ std::string PriorEvalResult::table() const {
   };
   row("real", real);
   row("generated", generated);
-  char b[200];
-  std::snprintf(b, sizeof b, "(%lld prompts from the test split, %lld reference clips, %lld sampling steps, %.0f s sampling)\n",
+  char b[260];
+  std::snprintf(b, sizeof b,
+                "(%lld prompts from the test split, %lld reference clips, %lld sampling steps, the last %lld "
+                "planting feet, %.0f s sampling)\n",
                 static_cast<long long>(generated.count), static_cast<long long>(reference), static_cast<long long>(steps),
-                seconds);
+                static_cast<long long>(plant_feet), seconds);
   t += b;
   return t + gates_table(gates);
 }

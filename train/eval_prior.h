@@ -14,7 +14,8 @@
 //                  (the original: 30 repeats, 10 pairs); generated only;
 //   foot skating   the mean foot_skating_ratio (data/metrics.h) over the motions' valid frames.
 // Gates (issue 5): generated accuracy >= 80 %, FID <= 5 × the real-versus-real FID, foot skating
-// <= 1.5 × the real motions'.
+// <= 1.5 × the real motions'. Sampling plants feet when opt.foot asks (infer/foot_guidance.h; the
+// command line's default).
 #pragma once
 
 #include <cstdint>
@@ -24,6 +25,7 @@
 #include <nlohmann/json.hpp>
 
 #include "data/humanml_dataset.h"
+#include "infer/foot_guidance.h"
 #include "nn/mdm.h"
 #include "tensor/progress.h"
 #include "train/evaluator.h"
@@ -39,6 +41,7 @@ struct PriorEvalOptions {
   float guidance = 2.5f;
   int64_t batch = 32;        // prompts per sampling batch (each is two rows with guidance)
   uint64_t seed = 0;
+  infer::FootGuidanceOptions foot;  // foot planting while sampling (from_step 0: off)
   ProgressFn progress;       // over generated samples
 };
 
@@ -66,6 +69,7 @@ struct PriorEvalResult {
   SetScores real, generated;
   int64_t reference = 0;                   // size of R
   int64_t steps = 0;                       // sampling steps used
+  int64_t plant_feet = 0;                  // of them, the last ones that planted feet
   std::vector<std::string> unknown_words;  // prompt words outside the model's vocabulary
   std::vector<Gate> gates;
   double seconds = 0;                      // wall time of the sampling

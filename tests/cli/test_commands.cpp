@@ -129,6 +129,22 @@ TEST_F(Cli, DoubleTakeDefaultsToTheBuiltInDoubleTakePrior) {
   EXPECT_NE(features("dt_default.h5"), features("dt_prior.h5"));
 }
 
+// generate plants feet by default (the last 10 steps, here all 3 of --steps 3); --plant-feet 0 is
+// the original's sampler; a negative count is refused with what was expected.
+TEST_F(Cli, GeneratePlantsFeetByDefault) {
+  std::string out;
+  const std::string gen = "generate --text 'a person walks forward' --seconds 3 --samples 2 --steps 3 --seed 4 --out ";
+  ASSERT_EQ(run(gen + path("default.h5"), out), 0) << out;
+  ASSERT_EQ(run(gen + path("ten.h5") + " --plant-feet 10", out), 0) << out;
+  ASSERT_EQ(run(gen + path("off.h5") + " --plant-feet 0", out), 0) << out;
+  const auto features = [&](const char* f) { return data::read_motion_file(path(f)).features.to_vector(); };
+  EXPECT_EQ(features("default.h5"), features("ten.h5"));
+  EXPECT_NE(features("default.h5"), features("off.h5"));
+  EXPECT_NE(run(gen + path("bad.h5") + " --plant-feet -1", out), 0);
+  EXPECT_NE(out.find("--plant-feet"), std::string::npos) << out;
+  EXPECT_FALSE(fs::exists(path("bad.h5")));
+}
+
 TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {
   std::string out;
   EXPECT_NE(run("double-take --model " + path("none.h5") + " --text walk --out " + path("o.h5"), out), 0);
