@@ -112,17 +112,35 @@ void follow_feet_with_legs(const Tensor& before, Tensor& after) {
       const Vec3 hip = load(b, leg[0]), knee = load(b, leg[1]), ankle = load(b, leg[2]), toe = load(b, foot);
       const Vec3 foot_bone = toe - ankle;
       const double thigh = data::norm(knee - hip), shin = data::norm(ankle - knee);
-      Vec3 target = ankle + (load(a, foot) - toe);  // the ankle moves with its foot
+      const Vec3 toe_to = load(a, foot);
+      Vec3 target = ankle + (toe_to - toe);  // the ankle moves with its foot
       Vec3 d = target - hip;
       double dist = data::norm(d);
       // The reach, never shorter than where the leg already was (a straight stance leg stays valid).
       const double was = data::norm(ankle - hip);
       const double reach = std::max(kReach * (thigh + shin), was), inner = std::min(std::abs(thigh - shin) + 1e-6, was);
-      if (dist > reach || dist < inner) {
+      Vec3 toe_at = toe_to;
+      if (dist > reach) {
+        // A heel rise: the toe stays where it was sent and the foot bone turns about it, from its
+        // old direction towards the hip, just far enough for the ankle to be in reach.
+        const double lf = data::norm(foot_bone);
+        const Vec3 from = (-1.0 / lf) * foot_bone, up = (1.0 / data::norm(hip - toe_to)) * (hip - toe_to);  // toe → ankle
+        auto heel = [&](double f) {
+          const Vec3 v = (1 - f) * from + f * up;
+          return toe_to + (lf / data::norm(v)) * v;
+        };
+        if (data::norm(heel(1) - hip) <= reach) {
+          double lo = 0, hi = 1;  // heel(hi) is in reach
+          for (int it = 0; it < 40; ++it) (data::norm(heel((lo + hi) / 2) - hip) <= reach ? hi : lo) = (lo + hi) / 2;
+          target = heel(hi), d = target - hip, dist = data::norm(d);
+        }
+      }
+      if (dist > reach || dist < inner) {  // still out of reach: the foot is drawn back along the leg
         const Vec3 dir = dist > 1e-12 ? (1.0 / dist) * d : Vec3{0, -1, 0};
         dist = std::clamp(dist, inner, reach);
         d = dist * dir;
         target = hip + d;
+        toe_at = target + foot_bone;
       }
       const Vec3 u = (1.0 / dist) * d;
       // The bend: the old knee's offset from the new hip-ankle line, else forward (+z, the facing).
@@ -133,7 +151,7 @@ void follow_feet_with_legs(const Tensor& before, Tensor& after) {
       const double off = std::sqrt(std::max(thigh * thigh - along * along, 0.0));
       store(a, leg[1], hip + along * u + off * pole);
       store(a, leg[2], target);
-      store(a, foot, target + foot_bone);
+      store(a, foot, toe_at);
     }
   }
 }

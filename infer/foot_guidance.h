@@ -25,8 +25,10 @@ struct FootGuidanceOptions {
 // with the feet's ric positions (joints 10, 11) moved; this moves each leg to follow, keeping its
 // bone lengths from `before`. The ankle moves with its foot (the ankle-foot bone is translated), and
 // the knee is placed by two-bone IK from the unmoved hip, bent in the plane `before`'s knee was bent
-// in. A foot whose ankle would leave the leg's reach (98 % of thigh + shin, or the hip-ankle
-// distance `before` had if longer) is pulled back along the hip-ankle line until it is reached. Frames whose feet did not move are left bit for bit.
+// in. Where the ankle would leave the leg's reach (98 % of thigh + shin, or the hip-ankle distance
+// `before` had if longer), the heel rises: the foot (the toe joint) stays where it was sent and the
+// ankle-foot bone turns about it towards the hip until the ankle is in reach. Only if that is not
+// enough is the whole foot drawn back along the hip-ankle line. Frames whose feet did not move are left bit for bit.
 void follow_feet_with_legs(const Tensor& before, Tensor& after);
 
 // Plants the feet of un-normalised features (B, T, 263) in place. For each row, foot, and run of

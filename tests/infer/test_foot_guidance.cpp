@@ -1,7 +1,7 @@
 // Foot planting: a foot that slides on the floor is held at its contact's mean position, the
 // shift fades out beside the contact, the legs keep their bone lengths and the rest of the body
-// is untouched; lifted feet are left bit for bit; an out-of-reach contact pulls the foot back
-// onto the leg; the denoiser wrapper plants only on its steps and keeps known features; generation
+// is untouched; lifted feet are left bit for bit; where a contact is out of the leg's reach the
+// heel rises; the denoiser wrapper plants only on its steps and keeps known features; generation
 // with it is deterministic across thread counts; bad input fails clearly.
 #include <gtest/gtest.h>
 
@@ -125,9 +125,11 @@ TEST(PlantFeet, HoldsTheContactAtItsMeanFadesBesideItAndKeepsTheLegs) {
   EXPECT_EQ(narrow(p, 0, 1, 1).to_vector(), narrow(f, 0, 1, 1).to_vector());
 }
 
-TEST(PlantFeet, AContactOutOfReachPullsTheFootBackOntoTheLeg) {
-  // Row 0's left foot down for the whole clip, on a nearly straight leg: the contact's mean is out
-  // of reach at both ends, so the ankle stops at the leg's reach and the leg stays whole.
+TEST(PlantFeet, AContactOutOfReachRaisesTheHeelAndKeepsTheLeg) {
+  // Row 0's left foot down for the whole clip, on a nearly straight leg: at the contact's ends its
+  // mean is out of the ankle's reach, so the heel rises (the ankle turns up about the foot joint,
+  // which stays at the mean, on the floor); where even that is not enough, the foot is drawn back
+  // along the leg. Every bone keeps its length and no ankle leaves the leg's reach.
   Tensor f = narrow(walk_rows(), 0, 0, 1).clone();
   {
     Tensor j = data::recover_from_ric(f).reshape(Shape{16, data::kJoints, 3});
@@ -144,19 +146,37 @@ TEST(PlantFeet, AContactOutOfReachPullsTheFootBackOntoTheLeg) {
   Tensor p = f.clone();
   infer::plant_feet(p, {16}, infer::FootGuidanceOptions{});
   const Tensor jb = joints_of(f, 0), ja = joints_of(p, 0);
-  int64_t stretched = 0;
+  double mx = 0, mz = 0;
+  for (int64_t t = 0; t < 16; ++t) mx += at(jb, t, kLeftFoot)[0] / 16.0, mz += at(jb, t, kLeftFoot)[2] / 16.0;
+  int64_t held = 0, heel_up = 0;
   for (int64_t t = 0; t < 16; ++t) {
+    for (int i = 0; i < 3; ++i)
+      EXPECT_NEAR(dist(at(ja, t, kLegs[0][i]), at(ja, t, kLegs[0][i + 1])),
+                  dist(at(jb, t, kLegs[0][i]), at(jb, t, kLegs[0][i + 1])), 1e-5)
+          << "frame " << t << " bone " << i;
     const double thigh = dist(at(jb, t, 1), at(jb, t, 4)), shin = dist(at(jb, t, 4), at(jb, t, 7));
-    EXPECT_NEAR(dist(at(ja, t, 1), at(ja, t, 4)), thigh, 1e-5);
-    EXPECT_NEAR(dist(at(ja, t, 4), at(ja, t, 7)), shin, 1e-5);
-    EXPECT_NEAR(dist(at(ja, t, 7), at(ja, t, 10)), dist(at(jb, t, 7), at(jb, t, 10)), 1e-5);
-    // The limit: 98 % of the leg, or as far as it already reached.
     const double limit = std::max(0.98, dist(at(jb, t, 1), at(jb, t, 7)) / (thigh + shin));
-    const double reach = dist(at(ja, t, 1), at(ja, t, 7)) / (thigh + shin);
-    EXPECT_LE(reach, limit + 1e-5) << "frame " << t;
-    stretched += reach > limit - 1e-5;
+    EXPECT_LE(dist(at(ja, t, 1), at(ja, t, 7)) / (thigh + shin), limit + 1e-5) << "frame " << t;
+    const float* toe = at(ja, t, kLeftFoot);
+    const bool at_mean = std::abs(toe[0] - mx) < 1e-5 && std::abs(toe[2] - mz) < 1e-5 &&
+                         std::abs(toe[1] - at(jb, t, kLeftFoot)[1]) < 1e-5;
+    held += at_mean;
+    heel_up += at_mean && at(ja, t, 7)[1] > at(jb, t, 7)[1] + 0.005;
+    if (at_mean) {
+      // The foot bone (toe to ankle) turned from its old direction towards the hip, not past it.
+      double was[3], now[3], up[3], nw = 0, nn = 0, nu = 0;
+      for (int k = 0; k < 3; ++k) {
+        was[k] = at(jb, t, 7)[k] - at(jb, t, kLeftFoot)[k], now[k] = at(ja, t, 7)[k] - toe[k], up[k] = at(ja, t, 1)[k] - toe[k];
+        nw += was[k] * was[k], nn += now[k] * now[k], nu += up[k] * up[k];
+      }
+      double turned = 0, full = 0;
+      for (int k = 0; k < 3; ++k) turned += was[k] * now[k], full += was[k] * up[k];
+      EXPECT_GE(turned / std::sqrt(nw * nn), full / std::sqrt(nw * nu) - 1e-6) << "frame " << t;
+      EXPECT_GE(at(ja, t, 7)[1], at(jb, t, 7)[1] - 1e-6) << "frame " << t;  // the heel never sinks
+    }
   }
-  EXPECT_GT(stretched, 0);  // some frames needed the pull-back
+  EXPECT_GE(held, 8) << "the foot stays planted in at least half the frames (10 here)";
+  EXPECT_GT(heel_up, 0) << "some frames needed the heel to rise";
 }
 
 TEST(PlantFeet, TheDenoiserPlantsOnItsStepsOnlyAndKeepsKnownFeatures) {
