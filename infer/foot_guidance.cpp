@@ -120,7 +120,7 @@ void follow_feet_with_legs(const Tensor& before, Tensor& after) {
       const double was = data::norm(ankle - hip);
       const double reach = std::max(kReach * (thigh + shin), was), inner = std::min(std::abs(thigh - shin) + 1e-6, was);
       Vec3 toe_at = toe_to;
-      if (dist > reach) {
+      if (dist > reach && data::norm(foot_bone) > 1e-9) {
         // A heel rise: the toe stays where it was sent and the foot bone turns about it, from its
         // old direction towards the hip, just far enough for the ankle to be in reach.
         const double lf = data::norm(foot_bone);
