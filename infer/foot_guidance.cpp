@@ -111,6 +111,7 @@ void follow_feet_with_legs(const Tensor& before, Tensor& after) {
       if (std::equal(a + ric(foot), a + ric(foot) + 3, b + ric(foot))) continue;
       const Vec3 hip = load(b, leg[0]), knee = load(b, leg[1]), ankle = load(b, leg[2]), toe = load(b, foot);
       const Vec3 foot_bone = toe - ankle;
+      const double lf = data::norm(foot_bone);
       const double thigh = data::norm(knee - hip), shin = data::norm(ankle - knee);
       const Vec3 toe_to = load(a, foot);
       Vec3 target = ankle + (toe_to - toe);  // the ankle moves with its foot
@@ -120,10 +121,9 @@ void follow_feet_with_legs(const Tensor& before, Tensor& after) {
       const double was = data::norm(ankle - hip);
       const double reach = std::max(kReach * (thigh + shin), was), inner = std::min(std::abs(thigh - shin) + 1e-6, was);
       Vec3 toe_at = toe_to;
-      if (dist > reach && data::norm(foot_bone) > 1e-9) {
+      if (dist > reach && lf > 1e-9) {
         // A heel rise: the toe stays where it was sent and the foot bone turns about it, from its
         // old direction towards the hip, just far enough for the ankle to be in reach.
-        const double lf = data::norm(foot_bone);
         const Vec3 from = (-1.0 / lf) * foot_bone, up = (1.0 / data::norm(hip - toe_to)) * (hip - toe_to);  // toe → ankle
         auto heel = [&](double f) {
           const Vec3 v = (1 - f) * from + f * up;

@@ -175,7 +175,7 @@ TEST(PlantFeet, AContactOutOfReachRaisesTheHeelAndKeepsTheLeg) {
       EXPECT_GE(at(ja, t, 7)[1], at(jb, t, 7)[1] - 1e-6) << "frame " << t;  // the heel never sinks
     }
   }
-  EXPECT_GE(held, 8) << "the foot stays planted in at least half the frames (10 here)";
+  EXPECT_GE(held, 10) << "the foot stays planted in 10 of the 16 frames";
   EXPECT_GT(heel_up, 0) << "some frames needed the heel to rise";
 }
 
