@@ -8,6 +8,7 @@
 
 #include "data/humanml_dataset.h"
 #include "data/metrics.h"
+#include "data/motion_file.h"
 #include "data/motion_repr.h"
 #include "train/train_classifier.h"
 
@@ -140,6 +141,8 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
       d.seed = opt.dt.seed * 1000003 + static_cast<uint64_t>(s);
       if (opt.progress) d.progress = [&](int64_t a, int64_t, const std::string& info) { opt.progress(done + a, total, info); };
       const data::MotionFile mf = infer::double_take(model, iv, d);
+      if (!opt.dump.empty())
+        data::write_motion_file(opt.dump + "/" + m.name + "_" + std::to_string(s) + ".h5", mf);
       // Interval k's own frames: its segment without the handshakes.
       const int64_t T = mf.num_frames();
       for (int64_t k = 0; k < opt.intervals; ++k) {

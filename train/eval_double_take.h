@@ -40,6 +40,7 @@ struct DoubleTakeEvalOptions {
   int64_t margin = 40;         // transition window: the handshake and margin/2 frames each side
   int64_t diversity_pairs = 300;
   infer::DoubleTakeOptions dt;  // handshake, blend, skip, guidance, steps, max_rows, seed
+  std::string dump;            // if set, each method's long motions go to DUMP/<method>_<sequence>.h5
   ProgressFn progress;
 };
 

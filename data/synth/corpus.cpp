@@ -30,6 +30,8 @@ namespace fs = std::filesystem;
 constexpr uint64_t kCaptionKey = 0x6361707469306e73ull;
 constexpr uint64_t kSplitKey = 0x73706c6974733031ull;
 constexpr uint64_t kSequentialKey = 0x5365717565303031ull;
+constexpr uint64_t kTransitionKey = 0x5472616e73303031ull;
+constexpr int kTransitionExtra[2] = {5, 20};  // frames of the other action beyond the cross-fade
 constexpr int64_t kBatch = 64;
 
 std::string clip_id(int64_t i) {
@@ -87,9 +89,23 @@ std::string label_json(const MotionLabel& l, const std::string& split, int64_t f
   return o.str();
 }
 
-std::string caption_lines(const std::vector<std::string>& captions) {
+// A caption's time range in frames; [0, 0) is the whole clip (HumanML3D's "#0.0#0.0").
+struct FrameRange {
+  int64_t from = 0, to = 0;
+};
+
+// HumanML3D caption lines: "caption#tokens#from#to", the range in seconds. A sub-clip's times are
+// written a tenth of a frame past its frames, so the loader's trunc(seconds · fps) gives them back.
+std::string caption_lines(const std::vector<std::string>& captions, const std::vector<FrameRange>& ranges = {}) {
   std::string out;
-  for (const std::string& c : captions) out += c + "#" + token_line(c) + "#0.0#0.0\n";
+  for (size_t i = 0; i < captions.size(); ++i) {
+    const FrameRange r = i < ranges.size() ? ranges[i] : FrameRange{};
+    char times[64] = "0.0#0.0";
+    if (r.to > 0)
+      std::snprintf(times, sizeof times, "%.3f#%.3f", (static_cast<double>(r.from) + 0.1) / kFps,
+                    (static_cast<double>(r.to) + 0.1) / kFps);
+    out += captions[i] + "#" + token_line(captions[i]) + "#" + times + "\n";
+  }
   return out;
 }
 
@@ -117,7 +133,7 @@ struct ThreadScope {
 // One clip's three files (canonical joints, features, captions), mirrored when `mirror`; returns
 // the features.
 Tensor write_clip_files(const fs::path& root, const std::string& id, const Tensor& world_joints,
-                        const std::vector<std::string>& captions, bool mirror) {
+                        const std::vector<std::string>& captions, bool mirror, const std::vector<FrameRange>& ranges = {}) {
   const Tensor joints = mirror ? mirror_joints(world_joints) : world_joints;
   Tensor canonical;
   Tensor feats = joints_to_features(joints, FeatureOptions{}, &canonical);
@@ -126,7 +142,7 @@ Tensor write_clip_files(const fs::path& root, const std::string& id, const Tenso
   std::vector<std::string> text = captions;
   if (mirror)
     for (std::string& c : text) c = mirror_caption(c);
-  write_text(root / "texts" / (id + ".txt"), caption_lines(text));
+  write_text(root / "texts" / (id + ".txt"), caption_lines(text, ranges));
   return feats;
 }
 
@@ -141,13 +157,26 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
     const SequentialClip clip = generate_sequential_clip(opt.seed, i);
     family[i] = clip.first.family + "+" + clip.second.family;
     Rng cap_rng(opt.seed ^ kCaptionKey ^ kSequentialKey, static_cast<uint64_t>(i));
-    const std::vector<std::string> caps = make_sequential_captions(clip, cap_rng, 3);
+    std::vector<std::string> caps = make_sequential_captions(clip, cap_rng, 3);
+    std::vector<FrameRange> ranges(caps.size());
+    const int64_t frames = clip.joints.size(0);
+    if (opt.transitions) {
+      // Two sub-clips, as BABEL's "action + transition" and "transition + action" items: each action
+      // under its own caption with the frames around the cross-fade (the blend and `ext` more on
+      // each side, 15 to 30 frames, about a DoubleTake handshake) at its end or start.
+      Rng ext_rng(opt.seed ^ kTransitionKey, static_cast<uint64_t>(i));
+      const int64_t ext = ext_rng.integer(kTransitionExtra[0], kTransitionExtra[1]);
+      const int64_t s = clip.switch_frame;
+      caps.push_back(make_captions(clip.first, cap_rng, 1)[0]);
+      ranges.push_back({0, std::min(frames, s + kSequentialBlend + ext)});
+      caps.push_back(make_captions(clip.second, cap_rng, 1)[0]);
+      ranges.push_back({std::max<int64_t>(0, s - ext), frames});
+    }
     const std::string base = "S" + clip_id(i);
     for (int m = 0; m < copies; ++m) {
       const std::string id = (m ? "M" : "") + base;
-      write_clip_files(root, id, clip.joints, caps, m != 0);
+      write_clip_files(root, id, clip.joints, caps, m != 0, ranges);
       const MotionLabel a = m ? mirror_label(clip.first) : clip.first, b = m ? mirror_label(clip.second) : clip.second;
-      const int64_t frames = clip.joints.size(0);
       labels[i * copies + m] = json_string(id) + ": {\"family\": " + json_string(family[i]) +
                                ", \"split\": \"train\", \"frames\": " + std::to_string(frames) +
                                ", \"mirror_of\": " + (m ? json_string(base) : "null") +
@@ -316,6 +345,8 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   } else {
     PM_CHECK(opt.clips >= 1, "synth: expected clips >= 1, got ", opt.clips);
     PM_CHECK(opt.sequential >= 0, "synth: expected sequential clips >= 0, got ", opt.sequential);
+    PM_CHECK(!opt.transitions || opt.sequential > 0, "synth: --transitions captions the two-action clips' actions; it "
+             "needs --sequential N with N > 0");
     write_single(opt, progress);
   }
 }

@@ -32,6 +32,11 @@ struct SynthOptions {
   // Two-action clips (sequential.h) added to the train split, ids S000000... (mirrors MS000000...).
   // Mean/Std stay those of the single train clips, so every other file is the same with or without.
   int64_t sequential = 0;
+  // With sequential clips: each also gets two sub-clip captions (HumanML3D's "#from#to" lines), its
+  // first action with the cross-fade and the start of the second, and the end of the first with the
+  // cross-fade and the second, each under its own action's caption only. The clip's files are
+  // otherwise the same.
+  bool transitions = false;
   bool two_person = false;
   int64_t train_pairs = 14, val_pairs = 4, test_pairs = 4;
   int threads = 0;           // 0: the current OpenMP setting

@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "data/humanml_dataset.h"
 #include "data/motion_repr.h"
 #include "data/npy.h"
 #include "data/skeleton.h"
@@ -586,6 +587,73 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
   EXPECT_THROW(synthesize_corpus(opt), Error);
   fs::remove_all(plain);
   fs::remove_all(seq);
+}
+
+TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
+  const fs::path seq = temp_dir("seq_plain"), tr = temp_dir("seq_transitions");
+  SynthOptions opt;
+  opt.seed = 21, opt.clips = 48, opt.sequential = 6, opt.out = seq.string();
+  synthesize_corpus(opt);
+  opt.transitions = true, opt.out = tr.string();
+  synthesize_corpus(opt);
+  // Only the two-action clips' caption files change; the motions, lists and labels keep their bytes.
+  const auto fa = folder_bytes(seq), fb = folder_bytes(tr);
+  ASSERT_EQ(fa.size(), fb.size());
+  for (const auto& [name, bytes] : fa) {
+    ASSERT_TRUE(fb.count(name)) << name;
+    const bool seq_text = name.rfind("texts/S", 0) == 0 || name.rfind("texts/MS", 0) == 0;
+    EXPECT_EQ(bytes == fb.at(name), !seq_text) << name;
+  }
+  HumanMLOptions ho;
+  const data::HumanMLDataset plain(seq.string(), "train", ho), with(tr.string(), "train", ho);
+  std::map<std::string, std::pair<int64_t, std::string>> sub;  // sub-clip name -> length, caption
+  for (int64_t i = 0; i < with.size(); ++i)
+    if (with.name(i).find('_') != std::string::npos) sub[with.name(i)] = {with.length(i), with.texts(i)[0].caption};
+  for (int64_t i = 0; i < 6; ++i) {
+    char id[16];
+    std::snprintf(id, sizeof id, "S%06lld", static_cast<long long>(i));
+    const SequentialClip c = generate_sequential_clip(21, i);
+    const int64_t frames = c.joints.size(0), s = c.switch_frame;
+    for (const std::string name : {std::string(id), std::string("M") + id}) {
+      const auto before = lines(seq / "texts" / (name + ".txt")), text = lines(tr / "texts" / (name + ".txt"));
+      ASSERT_EQ(text.size(), 5u) << name;
+      EXPECT_TRUE(std::equal(before.begin(), before.end(), text.begin())) << name;  // the whole clip's three
+      // Line 4: the first action, to `ext` frames past the cross-fade; line 5: from `ext` frames
+      // before it to the end; ext in [5, 20], the same in both.
+      auto field = [](const std::string& l, int k) {
+        size_t a = 0;
+        for (int j = 0; j < k; ++j) a = l.find('#', a) + 1;
+        return l.substr(a, l.find('#', a) - a);
+      };
+      const int64_t end_a = static_cast<int64_t>(std::trunc(std::stod(field(text[3], 3)) * kFps));
+      const int64_t from_b = static_cast<int64_t>(std::trunc(std::stod(field(text[4], 2)) * kFps));
+      EXPECT_EQ(std::stod(field(text[3], 2)), 0.005) << name;
+      const int64_t ext = end_a - s - kSequentialBlend;
+      EXPECT_GE(ext, 5) << name;
+      EXPECT_LE(ext, 20) << name;
+      EXPECT_EQ(from_b, s - ext) << name;
+      EXPECT_EQ(static_cast<int64_t>(std::trunc(std::stod(field(text[4], 3)) * kFps)), frames) << name;
+      EXPECT_EQ(text[3].find(" and then "), std::string::npos) << text[3];
+      EXPECT_EQ(text[4].find(" and then "), std::string::npos) << text[4];
+      // The loader makes each a sub-clip item of its own caption (the features have frames − 1 rows).
+      int found = 0;
+      for (const auto& [n, v] : sub) {
+        if (n.size() <= name.size() || n.compare(n.size() - name.size() - 1, std::string::npos, "_" + name) != 0) continue;
+        const bool is_a = v.second == field(text[3], 0), is_b = v.second == field(text[4], 0);
+        EXPECT_TRUE(is_a || is_b) << n << ": " << v.second;
+        if (is_a) EXPECT_EQ(v.first, end_a) << n;
+        if (is_b) EXPECT_EQ(v.first, frames - 1 - from_b) << n;
+        ++found;
+      }
+      EXPECT_EQ(found, 2) << name;
+    }
+  }
+  EXPECT_EQ(with.size(), plain.size() + static_cast<int64_t>(sub.size()));
+  EXPECT_EQ(sub.size(), 24u);
+  opt.sequential = 0;
+  testing::expect_error([&] { synthesize_corpus(opt); }, {"--transitions", "--sequential"});
+  fs::remove_all(seq);
+  fs::remove_all(tr);
 }
 
 }  // namespace

@@ -4,9 +4,12 @@
 // whole evaluation is deterministic.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 #include "data/humanml_dataset.h"
+#include "data/motion_file.h"
 #include "data/motion_repr.h"
 #include "data/synth/corpus.h"
 #include "nn/mdm.h"
@@ -189,7 +192,16 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   // The paper's soft mask changes the second take only: naive and the first take keep their bits.
   o.dt.mask = infer::SoftMask::kPaper;
   o.progress = nullptr;
+  // --dump writes each method's sequences as motion files: 3 intervals of the prompts in order.
+  std::filesystem::create_directories(dir_->file("dump"));
+  o.dump = dir_->file("dump");
   const train::DoubleTakeEvalResult p = train::evaluate_double_take(*model, ev, o);
+  for (const char* m : {"naive", "first_take", "double_take"})
+    for (int s = 0; s < 2; ++s) {
+      const data::MotionFile mf = data::read_motion_file(dir_->file("dump/" + std::string(m) + "_" + std::to_string(s) + ".h5"));
+      EXPECT_EQ(mf.texts.size(), 3u) << m;
+      EXPECT_EQ(*std::max_element(mf.segment.begin(), mf.segment.end()), 2) << m;
+    }
   EXPECT_EQ(p.to_json()["settings"]["soft_mask"], "paper");
   EXPECT_EQ(p.methods[0].peak_jerk, r.methods[0].peak_jerk);
   EXPECT_EQ(p.methods[1].peak_jerk, r.methods[1].peak_jerk);
