@@ -160,6 +160,8 @@ void add_train(CLI::App& app) {
   com->add_option("--com-heads", m->block.heads, "Heads of the block's transformer")->capture_default_str();
   com->add_option("--com-ff-size", m->block.ff_size, "Feed-forward width of the block's transformer")->capture_default_str();
   com->add_flag("--prior-dropout", m->block.prior_dropout, "Dropout inside the frozen prior too (the original's accident)");
+  com->add_option("--canon-gain", m->block.canon_gain, "Scale of the canon numbers in the diffusion (1: the original's "
+                  "tenths; 10: the motion's scale)")->capture_default_str()->check(CLI::PositiveNumber);
   com->add_option("--prior-precision", m->prior_precision, "The frozen prior's linear layers: fp32 (exact) or bf16 "
                                                            "(AVX512-BF16: faster; the block's own precision is --precision)")
       ->capture_default_str()

@@ -4,6 +4,7 @@
 #include "nn/config_json.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 
@@ -11,7 +12,8 @@ namespace pm::nn {
 
 namespace {
 const char* kComKeys[] = {"multi_backbone_split", "multi_func", "multi_num_layers", "predict_6dof",
-                          "multi_heads",          "multi_ff_size", "multi_dropout", "prior_dropout"};
+                          "multi_heads",          "multi_ff_size", "multi_dropout", "prior_dropout",
+                          "canon_gain"};
 
 template <class V>
 void read(const nlohmann::json& j, const char* key, V& out) { read_config_key(j, key, out, "ComMDM config"); }
@@ -35,6 +37,7 @@ nlohmann::json ComMdmConfig::to_json() const {
   j["multi_ff_size"] = ff_size;
   j["multi_dropout"] = dropout;
   j["prior_dropout"] = prior_dropout;
+  j["canon_gain"] = canon_gain;
   return j;
 }
 
@@ -52,6 +55,7 @@ ComMdmConfig ComMdmConfig::from_json(const nlohmann::json& j) {
   read(j, "multi_ff_size", c.ff_size);
   read(j, "multi_dropout", c.dropout);
   read(j, "prior_dropout", c.prior_dropout);
+  read(j, "canon_gain", c.canon_gain);
   bool six_dof = true;
   read(j, "predict_6dof", six_dof);
   PM_CHECK(six_dof, "ComMDM config: predict_6dof must be true (the original crashes without the canon head, spec §5.1)");
@@ -71,6 +75,8 @@ void ComMdmConfig::validate() const {
            "ComMDM config: multi_num_layers, multi_heads and multi_ff_size must be positive, and latent_dim ",
            prior.latent_dim, " a multiple of multi_heads ", heads);
   PM_CHECK(dropout >= 0.0f && dropout < 1.0f, "ComMDM config: multi_dropout must be in [0, 1), got ", dropout);
+  PM_CHECK(std::isfinite(canon_gain) && canon_gain > 0.0f, "ComMDM config: canon_gain must be a positive number, got ",
+           canon_gain);
   PM_CHECK(prior.input_feats() > ComMdm::kCanon, "ComMDM config: the motion needs more than ", ComMdm::kCanon,
            " features for the canon frame");
   PM_CHECK(!prior.mask_frames, "ComMDM: the prior was trained with mask_frames (a key-padding mask over padded frames); "
@@ -186,6 +192,15 @@ NamedTensors split_prior_state(const NamedTensors& prior, int64_t split) {
                      t);
   }
   return out;
+}
+
+void scale_canon(Tensor& x, float factor) {
+  PM_CHECK(x.ndim() == 3 && x.size(1) >= 1 && x.size(2) >= ComMdm::kCanon, "scale_canon: expected (B, 1+T, F) with F >= ",
+           ComMdm::kCanon, ", got ", x.shape());
+  if (factor == 1.0f) return;
+  const int64_t per = x.size(1) * x.size(2);
+  for (int64_t b = 0; b < x.size(0); ++b)
+    for (int64_t k = 0; k < ComMdm::kCanon; ++k) x.data()[b * per + k] *= factor;
 }
 
 std::unique_ptr<ComMdm> commdm_from_prior(const std::string& prior_path, ComMdmConfig c, Generator& init) {

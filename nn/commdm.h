@@ -43,6 +43,13 @@ struct ComMdmConfig {
   int64_t heads = 4, ff_size = 1024;     // multi_heads, multi_ff_size
   float dropout = 0.1f;                  // the block's own dropout (fixed in the original)
   bool prior_dropout = false;
+  // canon_gain (ours; 1 = the original): the canon frame's 4 numbers are multiplied by this in the
+  // diffusion's space, in training and sampling, and divided by it again when decoded. The
+  // original's canon numbers are the 9-vector's entries / 10, about ±0.1 against the noise's
+  // standard deviation of 1, so the relative pose is only decided in the last few sampling steps
+  // and each person, not told whether it is person 0 or 1, predicts the same pose as the other.
+  // A gain of 10 gives the canon the motion features' scale.
+  float canon_gain = 1.0f;
   bool in_both() const { return func.rfind("in_both", 0) == 0; }
   std::string out() const { return func.substr(func.find("_out_") + 5); }  // cur, cond or direct
 
@@ -53,6 +60,10 @@ struct ComMdmConfig {
   static bool is_commdm(const nlohmann::json& j) { return j.is_object() && j.contains("multi_backbone_split"); }
   static ComMdmConfig from_json(const nlohmann::json& j);
 };
+
+// Multiplies the canon numbers (frame 0, the first kCanon features) of every row of x (B, 1+T, F)
+// by `factor`, in place.
+void scale_canon(Tensor& x, float factor);
 
 class MultiPersonBlock : public Module {
  public:

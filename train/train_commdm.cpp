@@ -99,7 +99,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
         {"com_layers", opt.block.layers, have.layers},
         {"com_heads", opt.block.heads, have.heads},
         {"com_ff_size", opt.block.ff_size, have.ff_size},
-        {"prior_dropout", opt.block.prior_dropout, have.prior_dropout}};
+        {"prior_dropout", opt.block.prior_dropout, have.prior_dropout},
+        {"canon_gain", opt.block.canon_gain, have.canon_gain}};
     for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
     if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;
   } else {
@@ -176,7 +177,9 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (step + 1 < opt.steps) next = launch(step + 1);
     dropout_rng = stream(opt.seed, step, kDropout);
     flat.zero_grad();
-    const data::TwoPersonDataset::Batch& d = b.batch;
+    data::TwoPersonDataset::Batch& d = b.batch;
+    nn::scale_canon(d.motion, model->com_config.canon_gain);  // the diffusion's space (ComMdmConfig::canon_gain)
+    nn::scale_canon(d.other_motion, model->com_config.canon_gain);
     const int64_t B = d.motion.size(0), T1 = d.motion.size(1);
     // Prefix mode: canon + prefix frames are noise-filtered (§5.5).
     const Tensor keep = opt.mode == "prefix" ? prefix_noise_filter(T1, d.motion.size(2), opt.prefix) : Tensor();

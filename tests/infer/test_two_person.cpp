@@ -199,6 +199,45 @@ TEST_F(TwoPerson, PrefixCompletionKeepsTheKnownFramesExactly) {
   testing::expect_error([&] { infer::complete_prefix(*com_, in, o); }, {"16 frames", "prefix of 20"});
 }
 
+TEST_F(TwoPerson, CanonGainScalesTheCanonInTheDiffusionOnly) {
+  // The same block with canon_gain 10: the canon numbers are 10 × the file's in the diffusion's
+  // space, and the file's again in every motion file it writes.
+  nn::ComMdmConfig c = com_->com_config;
+  c.canon_gain = 10.0f;
+  Generator init(4);
+  nn::ComMdm gained(c, init);
+  gained.load_state_dict(com_->state_dict());
+  gained.eval();
+  const data::MotionFile in = pairs(16);
+  infer::MultiPersonOptions o = options();
+  const infer::PrefixKnown k = infer::prefix_known(gained, in, o.frames, o.prefix), k1 = infer::prefix_known(*com_, in, o.frames, o.prefix);
+  const int64_t S = in.num_samples(), T1 = 1 + o.frames, F = 263;
+  for (int64_t p = 0; p < 2; ++p)
+    for (int64_t s = 0; s < S; ++s)
+      for (int64_t f = 0; f < F; ++f) {
+        const int64_t at = ((p * S + s) * T1) * F + f;
+        EXPECT_EQ(k.known.data()[at], f < 4 ? 10.0f * in.canon.data()[(s * 2 + p) * 4 + f] : k1.known.data()[at]) << f;
+      }
+  for (bool block : {true, false}) {
+    o.block = block;
+    const data::MotionFile out = infer::complete_prefix(gained, in, o);
+    ASSERT_EQ(out.canon.numel(), in.canon.numel());
+    for (int64_t i = 0; i < in.canon.numel(); ++i) EXPECT_NEAR(out.canon.data()[i], in.canon.data()[i], 1e-7f) << i;
+  }
+  // Text mode without the block: the placement given in file units comes back in file units.
+  o.block = false, o.samples = 1;
+  const Tensor canon = testing::rand_input(Shape{2, 4}, 11, false, 0.1f);
+  o.canon = canon;
+  const data::MotionFile t = infer::multi_person_text(gained, {"a person"}, o);
+  for (int64_t p = 0; p < 2; ++p)
+    for (int k2 = 0; k2 < 4; ++k2) EXPECT_NEAR(t.canon.data()[p * 4 + k2], canon.data()[p * 4 + k2], 1e-7f);
+  // ... and equals the gain-1 model's, whose priors see the same motion frames.
+  const data::MotionFile t1 = infer::multi_person_text(*com_, {"a person"}, o);
+  EXPECT_EQ(t.features.to_vector(), t1.features.to_vector());
+  o.canon = Tensor::zeros(Shape{3, 4});
+  testing::expect_error([&] { infer::multi_person_text(gained, {"a person"}, o); }, {"canon numbers of shape [2, 4]"});
+}
+
 TEST_F(TwoPerson, BadRequestsFailClearly) {
   infer::MultiPersonOptions o = options();
   testing::expect_error([&] { infer::multi_person_text(*com_, {"  "}, o); }, {"prompt is empty"});

@@ -141,6 +141,22 @@ TEST_F(TrainComMdm, PrefixModeResumesExactlyAndRefusesOtherSettings) {
   EXPECT_EQ(tensors(nn::load_checkpoint(half.out).state_dict), tensors(nn::load_checkpoint(straight.out).state_dict));
 }
 
+TEST_F(TrainComMdm, CanonGainIsStoredChangesTheTargetAndMustMatchToResume) {
+  train::ComMdmTrainOptions plain = options("gain1.h5", 2), gained = options("gain10.h5", 2);
+  gained.block.canon_gain = 10.0f;
+  const double l1 = train::train_commdm(plain).loss, l10 = train::train_commdm(gained).loss;
+  // The same batches, noise and t: only the canon frame's 4 target numbers (and their x_t) differ.
+  EXPECT_NE(l1, l10);
+  EXPECT_EQ(nn::load_checkpoint(gained.out).config.at("canon_gain"), 10.0f);
+  EXPECT_EQ(nn::load_checkpoint(plain.out).config.at("canon_gain"), 1.0f);
+  EXPECT_EQ(nn::load_commdm(gained.out)->com_config.canon_gain, 10.0f);
+  train::ComMdmTrainOptions other = gained;
+  other.steps = 3, other.resume = true, other.block.canon_gain = 1.0f;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--canon-gain: the run used 10"});
+  gained.block.canon_gain = 0.0f, gained.out = path("gain0.h5");
+  testing::expect_error([&] { train::train_commdm(gained); }, {"canon_gain must be a positive number"});
+}
+
 TEST_F(TrainComMdm, PrefixFramesAreOnlyScaledInTheForwardProcess) {
   // The keep mask covers the canon frame and the prefix: x_t there is √ᾱ_t·x0 exactly (§5.5).
   const int64_t T1 = 9, F = 4, prefix = 3;
