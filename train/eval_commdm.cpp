@@ -280,11 +280,17 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
     run(true, "commdm");
     run(false, "no_block");
     const InteractionRow &c = r.text[1], &n = r.text[2];
-    r.gates.push_back({"distance_err", c.distance_err, n.distance_err, false, true});
-    r.gates.push_back({"facing_err", c.facing_err, n.facing_err, false, true});
+    // The block must move each statistic towards the data: its error below the baseline's. Where
+    // the baseline's error is already 0 (its placement copies the corpus's, so it may never
+    // overlap), nothing can be closer and the block must tie it.
+    auto gate = [&](const char* name, double mine, double baseline) {
+      r.gates.push_back({name, mine, baseline, false, baseline > 0.0});
+    };
+    gate("distance_err", c.distance_err, n.distance_err);
+    gate("facing_err", c.facing_err, n.facing_err);
     if (std::any_of(r.families.begin(), r.families.end(), hands_meet))  // only where hands meet
-      r.gates.push_back({"contact_err", c.contact_err, n.contact_err, false, true});
-    r.gates.push_back({"overlap_err", c.overlap_err, n.overlap_err, false, true});
+      gate("contact_err", c.contact_err, n.contact_err);
+    gate("overlap_err", c.overlap_err, n.overlap_err);
   }
   return r;
 }

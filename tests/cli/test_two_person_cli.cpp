@@ -80,6 +80,10 @@ TEST_F(TwoPersonCli, TrainSampleCompleteAndEvaluate) {
   ASSERT_EQ(j.at("prefix").size(), 3u);  // zero_velocity, no_block, the block
   ASSERT_EQ(j.at("text").size(), 3u);    // corpus, commdm, no_block
   EXPECT_EQ(j.at("gates").size(), 5u);
+  // The text gates must beat the no-block baseline's error, or tie it where that error is 0.
+  for (const auto& g : j.at("gates"))
+    if (g.at("name").get<std::string>().find("_err") != std::string::npos)
+      EXPECT_EQ(g.at("strict").get<bool>(), g.at("limit").get<double>() > 0.0) << g.dump();
   for (const auto& row : j.at("prefix")) EXPECT_GT(row.at("global").at(2).get<double>(), 0.0);
 
   // Errors: a text prompt for a prefix block, a single-person file as a prefix, a block mismatch on resume.
