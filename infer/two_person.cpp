@@ -47,6 +47,12 @@ Tensor run(const nn::ComMdm& model, Denoiser& denoiser, const Shape& shape, cons
   return sample(diffusion, inpainted, shape, so);
 }
 
+// The canon numbers' scale in the diffusion's space (ComMdmConfig::canon_gain); 1 for a prior.
+float canon_gain(const nn::Mdm& model) {
+  const auto* com = dynamic_cast<const nn::ComMdm*>(&model);
+  return com ? com->com_config.canon_gain : 1.0f;
+}
+
 }  // namespace
 
 Tensor identity_canon(int64_t rows) {
@@ -113,9 +119,7 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
   NoGradGuard no_grad;
   Tensor text = model.encode_text(rows, unknown);
   // The no-block placement, in the diffusion's space (ComMdmConfig::canon_gain).
-  Tensor canon = opt.canon.defined() ? opt.canon.clone() : identity_canon(P * S);
-  PM_CHECK(canon.shape() == (Shape{P * S, kCanon}), "two-person: expected canon numbers of shape [", P * S, ", ", kCanon,
-           "], got ", canon.shape());
+  Tensor canon = opt.canon.defined() ? opt.canon.clone() : identity_canon(P * S);  // its shape: CoupledDenoiser's check
   for (int64_t i = 0; i < canon.numel(); ++i) canon.data()[i] *= model.com_config.canon_gain;
   CoupledDenoiser denoiser(model, P, text, {}, opt.block, canon);
   const Tensor z = run(model, denoiser, Shape{P * S, 1 + opt.frames, F}, opt, nullptr);
@@ -143,20 +147,19 @@ PrefixKnown prefix_known(const nn::Mdm& model, const data::MotionFile& in, int64
     PM_CHECK(in.length(s) >= prefix, "prefix completion: sample ", s, " has ", in.length(s),
              " frames, fewer than the prefix of ", prefix);
   const auto [mean, std] = model_normalization(model);
-  const auto* com = dynamic_cast<const nn::ComMdm*>(&model);
-  const float gain = com ? com->com_config.canon_gain : 1.0f;  // the diffusion's space
   PrefixKnown k;
   k.known = Tensor::zeros(Shape{P * S, 1 + frames, F});
   for (int64_t p = 0; p < P; ++p)
     for (int64_t s = 0; s < S; ++s) {
       float* row = k.known.data() + (p * S + s) * (1 + frames) * F;
-      for (int64_t c = 0; c < kCanon; ++c) row[c] = in.canon.data()[(s * P + p) * kCanon + c] * gain;
+      std::memcpy(row, in.canon.data() + (s * P + p) * kCanon, sizeof(float) * kCanon);
       const Tensor feats = Tensor::from_vector(
           Shape{prefix, F}, std::vector<float>(in.features.data() + ((s * P + p) * Tin) * F,
                                                in.features.data() + ((s * P + p) * Tin + prefix) * F));
       const Tensor z = data::normalize(feats, mean, std);
       std::memcpy(row + F, z.data(), sizeof(float) * prefix * F);
     }
+  nn::scale_canon(k.known, canon_gain(model));  // into the diffusion's space
   k.mask = Tensor::zeros(Shape{1 + frames, F});
   std::fill_n(k.mask.data(), (1 + prefix) * F, 1.0f);
   return k;
@@ -208,10 +211,10 @@ data::MotionFile complete_prefix(const nn::ComMdm& model, const data::MotionFile
 data::MotionFile persons_to_motion_file(const nn::Mdm& model, const Tensor& z, int64_t persons,
                                         std::vector<std::string> texts) {
   const auto [mean, std] = model_normalization(model);
-  const auto* com = dynamic_cast<const nn::ComMdm*>(&model);
-  if (!com || com->com_config.canon_gain == 1.0f) return data::persons_to_motion_file(z, persons, mean, std, std::move(texts));
+  const float gain = canon_gain(model);
+  if (gain == 1.0f) return data::persons_to_motion_file(z, persons, mean, std, std::move(texts));
   Tensor y = z.clone();  // the canon numbers back from the diffusion's space
-  nn::scale_canon(y, 1.0f / com->com_config.canon_gain);
+  nn::scale_canon(y, 1.0f / gain);
   return data::persons_to_motion_file(y, persons, mean, std, std::move(texts));
 }
 

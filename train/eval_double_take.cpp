@@ -130,7 +130,6 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
     Tensor feats = Tensor::zeros(Shape{P, max_len, F});
     std::vector<int64_t> lengths(static_cast<size_t>(P));
     TransitionScores ts;
-    const auto t0 = std::chrono::steady_clock::now();
     for (int64_t s = 0; s < opt.sequences; ++s) {
       std::vector<infer::Interval> iv;
       for (int64_t k = 0; k < opt.intervals; ++k) {
@@ -140,7 +139,9 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
       infer::DoubleTakeOptions d = method_options(m);
       d.seed = opt.dt.seed * 1000003 + static_cast<uint64_t>(s);
       if (opt.progress) d.progress = [&](int64_t a, int64_t, const std::string& info) { opt.progress(done + a, total, info); };
+      const auto t0 = std::chrono::steady_clock::now();
       const data::MotionFile mf = infer::double_take(model, iv, d);
+      ms.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();  // sampling only
       if (!opt.dump.empty())
         data::write_motion_file(opt.dump + "/" + m.name + "_" + std::to_string(s) + ".h5", mf);
       // Interval k's own frames: its segment without the handshakes.
@@ -164,7 +165,6 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
         }
       done += infer::double_take_steps(model, d, opt.intervals);
     }
-    ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::vector<int64_t> predicted;
     ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1,
                              &predicted);

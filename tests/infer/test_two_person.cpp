@@ -235,7 +235,7 @@ TEST_F(TwoPerson, CanonGainScalesTheCanonInTheDiffusionOnly) {
   const data::MotionFile t1 = infer::multi_person_text(*com_, {"a person"}, o);
   EXPECT_EQ(t.features.to_vector(), t1.features.to_vector());
   o.canon = Tensor::zeros(Shape{3, 4});
-  testing::expect_error([&] { infer::multi_person_text(gained, {"a person"}, o); }, {"canon numbers of shape [2, 4]"});
+  testing::expect_error([&] { infer::multi_person_text(gained, {"a person"}, o); }, {"expected canon of shape [2, 4]"});
 }
 
 TEST_F(TwoPerson, BadRequestsFailClearly) {
