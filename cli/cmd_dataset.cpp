@@ -25,6 +25,10 @@ void add_dataset(CLI::App& app) {
   synth->add_flag("--transitions", o->transitions, "With --sequential: also caption each two-action clip's actions "
                   "as sub-clips that end or begin with the frames around the switch (BABEL's \"action + transition\" "
                   "items)");
+  synth->add_option("--moving-joins", o->moving_joins, "Of the --sequential clips, this many join two locomotions "
+                    "(walk, jog, run) in motion: the second starts at full speed where the first is still moving")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   synth->add_flag("--two-person", o->two_person, "Write two-person interaction sequences instead");
   synth->add_option("--train-pairs", o->train_pairs, "Two-person train sequences")->capture_default_str();
   synth->add_option("--val-pairs", o->val_pairs, "Two-person validation sequences")->capture_default_str();

@@ -154,7 +154,9 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
   const int copies = opt.mirrors ? 2 : 1;
   std::vector<std::string> labels(n * copies), family(n);
   batched(n, {}, [&](int64_t i) {
-    const SequentialClip clip = generate_sequential_clip(opt.seed, i);
+    const int64_t first_moving = n - opt.moving_joins;
+    const SequentialClip clip =
+        i < first_moving ? generate_sequential_clip(opt.seed, i) : generate_moving_join_clip(opt.seed, i - first_moving);
     family[i] = clip.first.family + "+" + clip.second.family;
     Rng cap_rng(opt.seed ^ kCaptionKey ^ kSequentialKey, static_cast<uint64_t>(i));
     std::vector<std::string> caps = make_sequential_captions(clip, cap_rng, 3);
@@ -337,7 +339,7 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   PM_CHECK(opt.threads >= 0, "synth: threads must be >= 0, got ", opt.threads);
   ThreadScope threads(opt.threads);
   if (opt.two_person) {
-    PM_CHECK(opt.sequential == 0, "synth: --sequential adds single-person clips; it does not combine with --two-person");
+    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0, "synth: --sequential adds single-person clips; it does not combine with --two-person");
     PM_CHECK(opt.train_pairs >= 1 && opt.val_pairs >= 0 && opt.test_pairs >= 0,
              "synth: expected train pairs >= 1 and val/test pairs >= 0, got ", opt.train_pairs, "/", opt.val_pairs, "/",
              opt.test_pairs);
@@ -345,6 +347,8 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   } else {
     PM_CHECK(opt.clips >= 1, "synth: expected clips >= 1, got ", opt.clips);
     PM_CHECK(opt.sequential >= 0, "synth: expected sequential clips >= 0, got ", opt.sequential);
+    PM_CHECK(opt.moving_joins >= 0 && opt.moving_joins <= opt.sequential, "synth: expected moving joins in [0, ",
+             opt.sequential, "] (they are some of the --sequential clips), got ", opt.moving_joins);
     PM_CHECK(!opt.transitions || opt.sequential > 0, "synth: --transitions captions the two-action clips' actions; it "
              "needs --sequential N with N > 0");
     write_single(opt, progress);

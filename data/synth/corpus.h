@@ -37,6 +37,9 @@ struct SynthOptions {
   // cross-fade and the second, each under its own action's caption only. The clip's files are
   // otherwise the same.
   bool transitions = false;
+  // Of the sequential clips, this many are locomotions joined in motion (generate_moving_join_clip),
+  // ids after the others' (S<sequential − moving_joins>...); 0 keeps every clip as before.
+  int64_t moving_joins = 0;
   bool two_person = false;
   int64_t train_pairs = 14, val_pairs = 4, test_pairs = 4;
   int threads = 0;           // 0: the current OpenMP setting

@@ -53,6 +53,7 @@ float osc_amplitude(float amp, float freq_hz) {
 struct Gen {
   Rng& r;
   MotionLabel& lab;
+  LocomotionOptions loco{};  // honoured by walk, jog and run only
   void word(const std::string& k, const std::string& v) { lab.words.emplace_back(k, v); }
   void num(const std::string& k, double v) { lab.numbers.emplace_back(k, v); }
 };
@@ -174,13 +175,16 @@ struct LocoStyle {
 };
 
 // A locomotion along heading + rel_dir at `speed`, with an optional constant turn rate (rad/s),
-// starting from rest; it ends in rest (stop=true) or keeps going to the last frame. Returns whether
-// it stops: a clip too short for both ramps keeps going even when asked to stop.
-bool locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float turn_rate, bool stop) {
+// starting from rest (or, with start_moving, at full speed with the gait two strides under way at
+// frame 0); it ends in rest (stop=true) or keeps going to the last frame. Returns whether it stops:
+// a clip too short for both ramps keeps going even when asked to stop.
+bool locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float turn_rate, bool stop,
+                bool start_moving = false) {
   const int T = ch.T;
-  const float go = r.range(2, 10);
+  float go = r.range(2, 10);  // drawn either way: a moving start leaves the other draws as they are
   const float ramp = std::clamp(st.speed * 8.0f, 10.0f, 24.0f);
   const float period = 2.0f * kFps / st.cadence;
+  if (start_moving) go = -ramp - 1;  // the ramp-in is over before frame 0
   // Stopping needs room for both ramps and a few strides; short clips keep going instead.
   if (stop && static_cast<float>(T) - go < 2 * ramp + 3.5f * period) stop = false;
   const float end = stop ? static_cast<float>(T) - r.range(1.3f, 1.8f) * period : static_cast<float>(T) + 100;
@@ -189,7 +193,8 @@ bool locomotion(Channels& ch, Rng& r, const LocoStyle& st, float rel_dir, float 
                  profile(T, go, go + ramp, end - ramp, end, turn_rate / kFps));
   ch.plant_feet_at_rest();
   GaitOptions g;
-  g.start = go + 1, g.stop = end - 2, g.period = period, g.duty = st.duty, g.lift = st.lift;
+  g.start = start_moving ? -2.0f * period : go + 1;
+  g.stop = end - 2, g.period = period, g.duty = st.duty, g.lift = st.lift;
   g.first_side = r.integer(0, 1);
   g.heel_off = std::min(1.0f, 0.7f + 0.08f * st.speed);
   plan_gait(ch, g);
@@ -246,7 +251,8 @@ Tensor fam_walk(Gen& g, int gait) {  // 0 walk, 1 jog, 2 run
     turn = g.r.sign() * g.r.range(0.25f, 0.6f);
     turn_word = turn > 0 ? "left" : "right";
   }
-  const bool stop = locomotion(ch, g.r, st, 0.0f, turn, g.r.chance(0.4f));
+  const bool drawn_stop = g.r.chance(0.4f);
+  const bool stop = locomotion(ch, g.r, st, 0.0f, turn, drawn_stop && !g.loco.keep_going, g.loco.start_moving);
   g.lab.family = names[gait];
   g.word("curve", turn_word);
   g.word("ending", stop ? "stop" : "continue");
@@ -1038,11 +1044,17 @@ const std::vector<std::string>& family_names() {
 }
 
 SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t index) {
+  return generate_family_clip(family, seed, index, LocomotionOptions{});
+}
+
+SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t index, const LocomotionOptions& loco) {
+  PM_CHECK((!loco.start_moving && !loco.keep_going) || family == "walk" || family == "jog" || family == "run",
+           "synth: a moving start or a clip that keeps going is for walk, jog and run, got '", family, "'");
   for (const auto& [name, fn] : family_table()) {
     if (name != family) continue;
     Rng r(seed, static_cast<uint64_t>(index));
     SynthClip clip;
-    Gen g{r, clip.label};
+    Gen g{r, clip.label, loco};
     clip.joints = fn(g);
     PM_DCHECK(clip.label.family == family);
     return clip;

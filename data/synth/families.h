@@ -41,6 +41,17 @@ SynthClip generate_clip(uint64_t seed, int64_t index);
 // Clip `index` forced to `family` (tests, previews). Throws for an unknown family.
 SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t index);
 
+// A walk, jog or run that does not start or end at rest, for the two-action clips that join two
+// locomotions in motion (sequential.h). With both false the clip is generate_family_clip's. The
+// speed, length and curve are drawn as there either way (a clip that keeps going draws no stopping
+// time, so its later draws, such as the first foot or an arm overlay, may differ).
+struct LocomotionOptions {
+  bool start_moving = false;  // at full speed from frame 0, the gait two strides under way
+  bool keep_going = false;    // never stops: still moving on the last frame
+};
+// Throws for a family other than walk, jog and run with either option set.
+SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t index, const LocomotionOptions& loco);
+
 // Two-person interactions: both persons in one world frame, same length (80..196 frames).
 const std::vector<std::string>& interaction_names();
 struct SynthPair {

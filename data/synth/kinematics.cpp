@@ -243,9 +243,11 @@ void plan_gait(Channels& ch, const GaitOptions& opt) {
   const float last = static_cast<float>(ch.T - 1);
   const float swing_len = (1.0f - opt.duty) * opt.period;
   // Path value at fractional frame t; past the last frame the path continues at its final
-  // velocity, so the steps that end a clip land where the body is going, not behind it.
+  // velocity, so the steps that end a clip land where the body is going, not behind it, and before
+  // the first frame it comes at its first velocity (a gait already under way at frame 0).
   auto at = [&](const std::vector<float>& v, float t) {
     if (t > last && ch.T >= 2) return v[ch.T - 1] + (v[ch.T - 1] - v[ch.T - 2]) * (t - last);
+    if (t < 0 && ch.T >= 2) return v[0] + (v[1] - v[0]) * t;
     const float c = std::clamp(t, 0.0f, last);
     const int i = static_cast<int>(c);
     const int j = std::min(i + 1, ch.T - 1);

@@ -16,6 +16,10 @@ namespace {
 constexpr uint64_t kPickKey = 0x7365717069636b31ull;
 constexpr uint64_t kFirstKey = 0x7365716669727331ull;
 constexpr uint64_t kSecondKey = 0x7365717365636f6eull;
+constexpr uint64_t kMovingPickKey = 0x6d6f767069636b31ull;
+constexpr uint64_t kMovingFirstKey = 0x6d6f766669727331ull;
+constexpr uint64_t kMovingSecondKey = 0x6d6f767365636f6eull;
+constexpr float kMaxFeetGap = 0.1f;  // m, moving joins: a foot's distance between the two clips' poses
 constexpr int kAttempts = 256;  // clip draws per pair of families before the pair is drawn again
 
 // Heading (yaw, yaw_rotate's convention: +Z is 0) of frame t: forward = up × (right − left) from
@@ -72,7 +76,7 @@ const std::vector<std::string>& sequential_second_families() {
   return f;
 }
 
-Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend) {
+Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend, JoinAnchor anchor) {
   PM_CHECK(first.ndim() == 3 && second.ndim() == 3 && first.size(1) == kJoints && second.size(1) == kJoints &&
                first.size(2) == 3 && second.size(2) == 3,
            "join_actions: expected two (T, 22, 3) joint tensors, got ", first.shape().str(), " and ",
@@ -81,9 +85,12 @@ Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend) {
   PM_CHECK(blend >= 0 && blend <= t1 && blend <= t2, "join_actions: a blend of ", blend, " frames needs clips at least "
            "that long, got ", t1, " and ", t2);
   const int64_t per = kJoints * 3, n = t1 + t2 - blend;
-  // The second action turned to the first's last heading and moved to its last root position.
-  const float yaw = heading_at(first, t1 - 1) - heading_at(second, 0);
-  const float* f_end = first.data() + (t1 - 1) * per;
+  // The second action turned to the first's heading and moved to its root position, on its last
+  // frame (at rest, the same as the cross-fade's first) or the cross-fade's first (in motion, where
+  // the two clips' overlapping frames are the same instants).
+  const int64_t anchor_t = anchor == JoinAnchor::kLastFrame ? t1 - 1 : t1 - blend;
+  const float yaw = heading_at(first, anchor_t) - heading_at(second, 0);
+  const float* f_end = first.data() + anchor_t * per;
   const float* s0 = second.data();
   Tensor placed = Tensor::zeros(second.shape());
   for (int64_t t = 0; t < t2; ++t)
@@ -96,16 +103,26 @@ Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend) {
   Tensor out = Tensor::zeros(Shape{n, kJoints, 3});
   float* o = out.data();
   std::copy(first.data(), first.data() + (t1 - blend) * per, o);
+  auto at = [](const float* p, int j) { return V3{p[3 * j], p[3 * j + 1], p[3 * j + 2]}; };
+  V3 moving_root{};  // kBlendStart: the blended root, integrated from the two clips' root velocities
   for (int64_t k = 0; k < blend; ++k) {
     // Weights strictly inside (0, 1): the first and the last blended frame are neither clip alone.
     const float w = smoothstep(static_cast<float>(k + 1) / static_cast<float>(blend + 1));
     const float* a = first.data() + (t1 - blend + k) * per;
     const float* b = placed.data() + k * per;
     float* q = o + (t1 - blend + k) * per;
-    auto at = [](const float* p, int j) { return V3{p[3 * j], p[3 * j + 1], p[3 * j + 2]}; };
     // The root moves linearly; every bone turns from one pose's direction to the other's and keeps
-    // its length (parents come before their children in the joint order).
-    const V3 root = lerp(at(a, 0), at(b, 0), w);
+    // its length (parents come before their children in the joint order). In motion the root's
+    // velocity is the one interpolated instead: interpolating two paths that part at different
+    // speeds would overshoot both.
+    V3 root = lerp(at(a, 0), at(b, 0), w);
+    if (anchor == JoinAnchor::kBlendStart) {
+      if (k > 0) {
+        const V3 step = lerp(at(a, 0) - at(a - per, 0), at(b, 0) - at(b - per, 0), w);
+        root.x = moving_root.x + step.x, root.z = moving_root.z + step.z;
+      }
+      moving_root = root;
+    }
     q[0] = root.x, q[1] = root.y, q[2] = root.z;
     for (int j = 1; j < kJoints; ++j) {
       const int p = kParents[static_cast<size_t>(j)];
@@ -127,6 +144,13 @@ Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend) {
     for (int j = 0; j < kJoints; ++j) q[3 * j + 1] += lift;
   }
   std::copy(placed.data() + blend * per, placed.data() + t2 * per, o + t1 * per);
+  if (anchor == JoinAnchor::kBlendStart && blend > 0) {
+    // The rest of the second action continues from where the integrated root left it.
+    const float* b_last = placed.data() + (blend - 1) * per;
+    const float dx = moving_root.x - b_last[0], dz = moving_root.z - b_last[2];
+    for (int64_t t = t1; t < n; ++t)
+      for (int j = 0; j < kJoints; ++j) o[(t * kJoints + j) * 3] += dx, o[(t * kJoints + j) * 3 + 2] += dz;
+  }
   return out;
 }
 
@@ -149,6 +173,55 @@ SequentialClip generate_sequential_clip(uint64_t seed, int64_t index) {
       s.joints = join_actions(c1.joints, c2.joints, kSequentialBlend);
       s.first = std::move(c1.label), s.second = std::move(c2.label);
       s.switch_frame = c1.joints.size(0) - kSequentialBlend;
+      return s;
+    }
+  }
+}
+
+const std::vector<std::string>& moving_join_families() {
+  static const std::vector<std::string> f = {"walk", "jog", "run"};
+  return f;
+}
+
+namespace {
+
+// How far the feet of frame ta of `a` are from those of frame tb of `b`, each relative to its root
+// in its heading frame (m, the larger of the two feet's distances).
+float feet_gap(const Tensor& a, int64_t ta, const Tensor& b, int64_t tb) {
+  auto rel = [](const Tensor& j, int64_t t, int foot) {
+    const float* p = j.data() + t * kJoints * 3;
+    const V3 d{p[3 * foot] - p[0], p[3 * foot + 1] - p[1], p[3 * foot + 2] - p[2]};
+    return yaw_rotate(d, -heading_at(j, t));
+  };
+  float gap = 0;
+  for (int foot : {kLeftFoot, kRightFoot}) gap = std::max(gap, norm(rel(a, ta, foot) - rel(b, tb, foot)));
+  return gap;
+}
+
+}  // namespace
+
+SequentialClip generate_moving_join_clip(uint64_t seed, int64_t index) {
+  const auto& fams = moving_join_families();
+  Rng pick(seed ^ kMovingPickKey, static_cast<uint64_t>(index));
+  for (int round = 0;; ++round) {
+    PM_CHECK(round < 64, "synth: no two locomotions fit in ", kMaxFrames, " frames for moving join ", index);
+    const std::string& a = fams[static_cast<size_t>(pick.integer(0, static_cast<int>(fams.size()) - 1))];
+    const std::string& b = fams[static_cast<size_t>(pick.integer(0, static_cast<int>(fams.size()) - 1))];
+    for (int k = 0; k < kAttempts; ++k) {
+      const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
+      LocomotionOptions going, moving;
+      going.keep_going = true, moving.start_moving = true;
+      SynthClip c1 = generate_family_clip(a, seed ^ kMovingFirstKey, static_cast<int64_t>(stream), going);
+      SynthClip c2 = generate_family_clip(b, seed ^ kMovingSecondKey, static_cast<int64_t>(stream), moving);
+      const int64_t t1 = c1.joints.size(0);
+      if (t1 + c2.joints.size(0) - kSequentialBlend > kMaxFrames) continue;
+      // The feet where they are relative to the root in the middle of the cross-fade (the same one
+      // ahead, in the same phase), so that it neither swaps them nor drags a planted one far.
+      if (feet_gap(c1.joints, t1 - kSequentialBlend / 2, c2.joints, kSequentialBlend / 2) > kMaxFeetGap) continue;
+      SequentialClip s;
+      s.joints = join_actions(c1.joints, c2.joints, kSequentialBlend, JoinAnchor::kBlendStart);
+      s.first = std::move(c1.label), s.second = std::move(c2.label);
+      s.switch_frame = t1 - kSequentialBlend;
       return s;
     }
   }

@@ -43,11 +43,24 @@ SequentialClip generate_sequential_clip(uint64_t seed, int64_t index);
 // n captions "<first> and then <second>", the second's subject dropped ("a man waves" -> "waves").
 std::vector<std::string> make_sequential_captions(const SequentialClip& clip, Rng& rng, int n);
 
+// Where join_actions places the second action: at the first's last frame (both at rest there), or
+// at the cross-fade's first frame (both in motion: the overlapping frames are the same instants).
+enum class JoinAnchor { kLastFrame, kBlendStart };
+
 // The two actions' joints placed one after the other: `second` (starting at the origin facing +Z)
-// is turned and moved to where `first` ends, facing its last frame's heading, and the last `blend`
+// is turned and moved to where `first` is on the anchor frame, facing its heading, and the last `blend`
 // frames of `first` are cross-faded into the first `blend` frames of it (the root linearly, each bone
 // turning between the two poses' directions at its own length, the frame lifted so that its lowest
 // foot joint is the two poses' lowest, interpolated). (T1 + T2 − blend, 22, 3).
-Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend);
+Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend,
+                    JoinAnchor anchor = JoinAnchor::kLastFrame);
+
+// Two-action clips of locomotions joined in motion ("a person jogs and then runs"), which the
+// clips above never show (their first action ends at rest, and every corpus clip starts at rest):
+// a walk, jog or run that keeps going, then one (the same gait or another) started at full speed,
+// anchored at the cross-fade's start (JoinAnchor::kBlendStart), with the same foot ahead in the
+// middle of the cross-fade. Clip `index` draws from streams disjoint from the other clips'.
+const std::vector<std::string>& moving_join_families();
+SequentialClip generate_moving_join_clip(uint64_t seed, int64_t index);
 
 }  // namespace pm::data::synth

@@ -532,6 +532,119 @@ TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
   EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
 }
 
+// Root speed (m/s, horizontal) between frames t0 and t1 - 1 (the t1 - t0 - 1 steps among [t0, t1)).
+double root_speed(const Tensor& joints, int64_t t0, int64_t t1) {
+  PM_CHECK(t0 >= 0 && t1 <= joints.size(0) && t1 - t0 >= 2, "root_speed: bad frames ", t0, "..", t1);
+  P3 p{joints};
+  double d = 0;
+  for (int64_t t = t0; t + 1 < t1; ++t) {
+    V3 a = p.v(static_cast<int>(t), kPelvis), b = p.v(static_cast<int>(t) + 1, kPelvis);
+    a.y = b.y = 0;
+    d += norm(b - a);
+  }
+  return d * kFps / static_cast<double>(t1 - t0 - 1);
+}
+
+TEST(Synth, LocomotionCanStartMovingAndKeepGoing) {
+  for (const char* fam : {"walk", "jog", "run"})
+    for (int64_t i = 0; i < 6; ++i) {
+      SCOPED_TRACE(std::string(fam) + " " + std::to_string(i));
+      const SynthClip plain = generate_family_clip(fam, 5, i);
+      const SynthClip none = generate_family_clip(fam, 5, i, LocomotionOptions{});
+      EXPECT_EQ(plain.joints.to_vector(), none.joints.to_vector()) << "no option: the corpus's clip";
+      LocomotionOptions moving, going;
+      moving.start_moving = true, going.keep_going = true;
+      const SynthClip m = generate_family_clip(fam, 5, i, moving), g = generate_family_clip(fam, 5, i, going);
+      const double v = plain.label.number("speed_mps");
+      EXPECT_EQ(m.label.number("speed_mps"), v) << "the same draws";
+      ASSERT_EQ(m.joints.size(0), plain.joints.size(0));
+      // From rest the first 5 frames barely move (the ramp-in starts 2-10 frames in); started at
+      // speed they move at the clip's speed (a turning walk's path is as long, a few % for gait sway).
+      EXPECT_LT(root_speed(plain.joints, 0, 6), 0.25 * v);
+      EXPECT_NEAR(root_speed(m.joints, 0, 6), v, 0.1 * v);
+      // Kept going, the last 10 frames still move at speed; the word says so.
+      EXPECT_FALSE(ends_at_rest(g.joints));
+      EXPECT_EQ(g.label.word("ending"), "continue");
+      const int64_t T = g.joints.size(0);
+      EXPECT_NEAR(root_speed(g.joints, T - 11, T), v, 0.1 * v);
+      // A gait under way at frame 0 is as plausible as the corpus's clips (thresholds of
+      // EveryFamilyIsPhysicallyPlausible).
+      for (const Tensor* j : {&m.joints, &g.joints}) {
+        EXPECT_LT(max_bone_deviation(*j), 1e-3);
+        EXPECT_GE(min_foot_height(*j), -0.01);
+        EXPECT_LT(skating_ratio(*j), 0.05);
+      }
+    }
+  LocomotionOptions moving;
+  moving.start_moving = true;
+  testing::expect_error([&] { generate_family_clip("wave", 5, 0, moving); }, {"walk, jog and run", "'wave'"});
+}
+
+TEST(Synth, MovingJoinsJoinTwoLocomotionsInMotion) {
+  std::set<std::string> pairs;
+  for (int64_t i = 0; i < 12; ++i) {
+    SCOPED_TRACE(i);
+    const SequentialClip c = generate_moving_join_clip(4, i);
+    const auto& fams = moving_join_families();
+    EXPECT_EQ(std::count(fams.begin(), fams.end(), c.first.family), 1);
+    EXPECT_EQ(std::count(fams.begin(), fams.end(), c.second.family), 1);
+    pairs.insert(c.first.family + "+" + c.second.family);
+    const int64_t T = c.joints.size(0), s = c.switch_frame, b = kSequentialBlend;
+    EXPECT_LE(T, kMaxFrames);
+    // Moving at the first's speed into the cross-fade and at the second's right after it: neither
+    // stops, and the root's speed passes between the two within the blend without overshooting
+    // either (by more than the gaits' own few % of sway).
+    const double v1 = c.first.number("speed_mps"), v2 = c.second.number("speed_mps");
+    EXPECT_NEAR(root_speed(c.joints, s - 6, s), v1, 0.1 * v1);
+    EXPECT_NEAR(root_speed(c.joints, s + b - 1, s + b + 5), v2, 0.1 * v2);
+    for (int64_t t = s - 1; t < s + b; ++t) {
+      EXPECT_LE(root_speed(c.joints, t, t + 2), 1.1 * std::max(v1, v2)) << t;
+      EXPECT_GE(root_speed(c.joints, t, t + 2), 0.9 * std::min(v1, v2)) << t;
+    }
+    // The bones keep their lengths, the feet stay on the floor, and the cross-fade drags no foot
+    // (the same skating bound as the single clips').
+    EXPECT_LT(max_bone_deviation(c.joints), 1e-3);
+    EXPECT_GE(min_foot_height(c.joints), -0.01);
+    EXPECT_LT(skating_ratio(c.joints), 0.05);
+    EXPECT_LT(skating_ratio(c.joints.narrow(0, s - 5, b + 10)), 0.25) << "at most 5 of the 19 frames around the blend";
+  }
+  EXPECT_GE(pairs.size(), 5u) << "the pairs vary";
+  const SequentialClip a = generate_moving_join_clip(4, 3), b = generate_moving_join_clip(4, 3);
+  EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
+}
+
+TEST(Synth, MovingJoinsAreTheLastSequentialClipsAndLeaveTheOthersAsTheyWere) {
+  const fs::path four = temp_dir("seq_four"), six = temp_dir("seq_six_two_moving");
+  SynthOptions opt;
+  opt.seed = 21, opt.clips = 48, opt.sequential = 4, opt.transitions = true, opt.out = four.string();
+  synthesize_corpus(opt);
+  opt.sequential = 6, opt.moving_joins = 2, opt.out = six.string();
+  synthesize_corpus(opt);
+  const auto fa = folder_bytes(four), fb = folder_bytes(six);
+  for (const auto& [name, bytes] : fa) {
+    if (name == "train.txt" || name == "train_val.txt" || name == "all.txt" || name == "families.txt" ||
+        name == "labels.json")
+      continue;
+    ASSERT_TRUE(fb.count(name)) << name;
+    EXPECT_TRUE(bytes == fb.at(name)) << name;
+  }
+  const nlohmann::json labels = nlohmann::json::parse(slurp(six / "labels.json"));
+  for (int64_t k = 0; k < 2; ++k) {
+    const std::string id = "S00000" + std::to_string(4 + k);
+    const SequentialClip c = generate_moving_join_clip(21, k);
+    const nlohmann::json& l = labels.at("clips").at(id);
+    EXPECT_EQ(l.at("family"), c.first.family + "+" + c.second.family);
+    EXPECT_EQ(l.at("switch_frame"), c.switch_frame);
+    const Tensor feats = read_npy_tensor((six / "new_joint_vecs" / (id + ".npy")).string());
+    EXPECT_EQ(feats.shape(), (Shape{c.joints.size(0) - 1, kFeatures}));
+    EXPECT_EQ(lines(six / "texts" / (id + ".txt")).size(), 5u) << "the sub-clips too";
+  }
+  opt.moving_joins = 7;
+  testing::expect_error([&] { synthesize_corpus(opt); }, {"moving joins in [0, 6]", "got 7"});
+  fs::remove_all(four);
+  fs::remove_all(six);
+}
+
 TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
   const fs::path plain = temp_dir("plain"), seq = temp_dir("seq");
   SynthOptions opt;
@@ -614,7 +727,7 @@ TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
     std::snprintf(id, sizeof id, "S%06lld", static_cast<long long>(i));
     const SequentialClip c = generate_sequential_clip(21, i);
     const int64_t frames = c.joints.size(0), s = c.switch_frame;
-    for (const std::string name : {std::string(id), std::string("M") + id}) {
+    for (const std::string& name : {std::string(id), std::string("M") + id}) {
       const auto before = lines(seq / "texts" / (name + ".txt")), text = lines(tr / "texts" / (name + ".txt"));
       ASSERT_EQ(text.size(), 5u) << name;
       EXPECT_TRUE(std::equal(before.begin(), before.end(), text.begin())) << name;  // the whole clip's three
@@ -641,8 +754,8 @@ TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
         if (n.size() <= name.size() || n.compare(n.size() - name.size() - 1, std::string::npos, "_" + name) != 0) continue;
         const bool is_a = v.second == field(text[3], 0), is_b = v.second == field(text[4], 0);
         EXPECT_TRUE(is_a || is_b) << n << ": " << v.second;
-        if (is_a) EXPECT_EQ(v.first, end_a) << n;
-        if (is_b) EXPECT_EQ(v.first, frames - 1 - from_b) << n;
+        if (is_a) { EXPECT_EQ(v.first, end_a) << n; }
+        if (is_b) { EXPECT_EQ(v.first, frames - 1 - from_b) << n; }
         ++found;
       }
       EXPECT_EQ(found, 2) << name;
