@@ -120,7 +120,8 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
   Tensor text = model.encode_text(rows, unknown);
   // The no-block placement, in the diffusion's space (ComMdmConfig::canon_gain).
   Tensor canon = opt.canon.defined() ? opt.canon.clone() : identity_canon(P * S);  // its shape: CoupledDenoiser's check
-  for (int64_t i = 0; i < canon.numel(); ++i) canon.data()[i] *= model.com_config.canon_gain;
+  const float gain = canon_gain(model);
+  for (int64_t i = 0; i < canon.numel(); ++i) canon.data()[i] *= gain;
   CoupledDenoiser denoiser(model, P, text, {}, opt.block, canon);
   const Tensor z = run(model, denoiser, Shape{P * S, 1 + opt.frames, F}, opt, nullptr);
   return persons_to_motion_file(model, z, P, rows);

@@ -153,8 +153,8 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
   const int64_t n = opt.sequential;
   const int copies = opt.mirrors ? 2 : 1;
   std::vector<std::string> labels(n * copies), family(n);
+  const int64_t first_moving = n - opt.moving_joins;  // the last moving_joins clips join locomotions in motion
   batched(n, {}, [&](int64_t i) {
-    const int64_t first_moving = n - opt.moving_joins;
     const SequentialClip clip =
         i < first_moving ? generate_sequential_clip(opt.seed, i) : generate_moving_join_clip(opt.seed, i - first_moving);
     family[i] = clip.first.family + "+" + clip.second.family;
@@ -339,7 +339,8 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   PM_CHECK(opt.threads >= 0, "synth: threads must be >= 0, got ", opt.threads);
   ThreadScope threads(opt.threads);
   if (opt.two_person) {
-    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0, "synth: --sequential adds single-person clips; it does not combine with --two-person");
+    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0, "synth: --sequential and --moving-joins add single-person clips; they do not combine "
+             "with --two-person");
     PM_CHECK(opt.train_pairs >= 1 && opt.val_pairs >= 0 && opt.test_pairs >= 0,
              "synth: expected train pairs >= 1 and val/test pairs >= 0, got ", opt.train_pairs, "/", opt.val_pairs, "/",
              opt.test_pairs);

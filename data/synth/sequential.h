@@ -58,8 +58,8 @@ Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend,
 // Two-action clips of locomotions joined in motion ("a person jogs and then runs"), which the
 // clips above never show (their first action ends at rest, and every corpus clip starts at rest):
 // a walk, jog or run that keeps going, then one (the same gait or another) started at full speed,
-// anchored at the cross-fade's start (JoinAnchor::kBlendStart), with the same foot ahead in the
-// middle of the cross-fade. Clip `index` draws from streams disjoint from the other clips'.
+// anchored at the cross-fade's start (JoinAnchor::kBlendStart), with both feet within 10 cm of
+// where they were relative to the root in the middle of the cross-fade (the same phase). Clip `index` draws from streams disjoint from the other clips'.
 const std::vector<std::string>& moving_join_families();
 SequentialClip generate_moving_join_clip(uint64_t seed, int64_t index);
 

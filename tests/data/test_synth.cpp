@@ -532,6 +532,19 @@ TEST(Synth, SequentialClipsArePlausibleAndCaptionedAsTwoActions) {
   EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
 }
 
+// Every file of corpus `before` is in `after` with the same bytes, but the lists and labels that
+// name the clips `after` adds.
+void expect_files_kept(const fs::path& before, const fs::path& after) {
+  const auto fa = folder_bytes(before), fb = folder_bytes(after);
+  for (const auto& [name, bytes] : fa) {
+    if (name == "train.txt" || name == "train_val.txt" || name == "all.txt" || name == "families.txt" ||
+        name == "labels.json")
+      continue;
+    ASSERT_TRUE(fb.count(name)) << name;
+    EXPECT_TRUE(bytes == fb.at(name)) << name;
+  }
+}
+
 // Root speed (m/s, horizontal) between frames t0 and t1 - 1 (the t1 - t0 - 1 steps among [t0, t1)).
 double root_speed(const Tensor& joints, int64_t t0, int64_t t1) {
   PM_CHECK(t0 >= 0 && t1 <= joints.size(0) && t1 - t0 >= 2, "root_speed: bad frames ", t0, "..", t1);
@@ -620,14 +633,7 @@ TEST(Synth, MovingJoinsAreTheLastSequentialClipsAndLeaveTheOthersAsTheyWere) {
   synthesize_corpus(opt);
   opt.sequential = 6, opt.moving_joins = 2, opt.out = six.string();
   synthesize_corpus(opt);
-  const auto fa = folder_bytes(four), fb = folder_bytes(six);
-  for (const auto& [name, bytes] : fa) {
-    if (name == "train.txt" || name == "train_val.txt" || name == "all.txt" || name == "families.txt" ||
-        name == "labels.json")
-      continue;
-    ASSERT_TRUE(fb.count(name)) << name;
-    EXPECT_TRUE(bytes == fb.at(name)) << name;
-  }
+  expect_files_kept(four, six);
   const nlohmann::json labels = nlohmann::json::parse(slurp(six / "labels.json"));
   for (int64_t k = 0; k < 2; ++k) {
     const std::string id = "S00000" + std::to_string(4 + k);
@@ -652,15 +658,8 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
   synthesize_corpus(opt);
   opt.sequential = 6, opt.out = seq.string();
   synthesize_corpus(opt);
-  const auto fp = folder_bytes(plain), fs_ = folder_bytes(seq);
   // Every single-clip file, Mean/Std and the val/test lists are unchanged.
-  for (const auto& [name, bytes] : fp) {
-    if (name == "train.txt" || name == "train_val.txt" || name == "all.txt" || name == "families.txt" ||
-        name == "labels.json")
-      continue;
-    ASSERT_TRUE(fs_.count(name)) << name;
-    EXPECT_TRUE(bytes == fs_.at(name)) << name;
-  }
+  expect_files_kept(plain, seq);
   const auto train = lines(seq / "train.txt"), plain_train = lines(plain / "train.txt");
   ASSERT_EQ(train.size(), plain_train.size() + 12);
   EXPECT_TRUE(std::equal(plain_train.begin(), plain_train.end(), train.begin()));
