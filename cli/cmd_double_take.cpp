@@ -22,6 +22,9 @@ void add_double_take_options(CLI::App* cmd, infer::DoubleTakeOptions& d, std::st
       ->check(CLI::IsMember({"code", "paper"}));
   cmd->add_option("--m-hard", d.m_hard, "Ramp value far from the handshake")->capture_default_str();
   cmd->add_option("--m-soft", d.m_soft, "Paper mask: value on the handshake")->capture_default_str();
+  cmd->add_flag("--anchor-rotations", d.anchor_heading,
+                "Turn each interval's rotation features into its neighbour's heading before cross-fading and "
+                "stitching (not in the original; see README)");
 }
 
 infer::SoftMask soft_mask_from(const std::string& mask) {

@@ -317,6 +317,48 @@ void recover_root(const float* d, int64_t T, std::vector<Quat>& r_rot, std::vect
   }
 }
 
+std::vector<double> facing_angles(const float* rows, int64_t T, double start) {
+  std::vector<double> theta(static_cast<size_t>(std::max<int64_t>(T, 0)));
+  double a = start;
+  for (int64_t t = 0; t < T; ++t) {
+    if (t > 0) a += rows[(t - 1) * kFeatures + feat::kRootRotVel];
+    theta[static_cast<size_t>(t)] = a;
+  }
+  return theta;
+}
+
+void shift_heading(float* rows, int64_t n, const double* theta, double delta) {
+  const Quat turn{std::cos(delta), 0, std::sin(delta), 0};
+  for (int64_t t = 0; t < n; ++t) {
+    float* row = rows + t * kFeatures;
+    const Quat facing{std::cos(theta[t]), 0, std::sin(theta[t]), 0};
+    const Quat facing_new{std::cos(theta[t] - delta), 0, std::sin(theta[t] - delta), 0};
+    // Per joint, the rotation M that takes its implied bone (FK from the facing quaternion) onto
+    // the same bone turned, in the turned chain: the local rotation becomes M · local. M is
+    // applied to the two stored columns as they are, so a blurred estimate keeps its magnitudes
+    // and a twist about a bone stays; on joints_to_features's output (shortest arcs) M · local is
+    // exactly the turned world's shortest-arc local rotation.
+    for (const auto& chain : kChains) {
+      Mat3 parent_old = quat_to_matrix(facing), parent_new = quat_to_matrix(facing_new);
+      for (size_t i = 1; i < chain.size() && chain[i] >= 0; ++i) {
+        const int j = chain[i];
+        float* c = row + feat::rot(j);
+        const Mat3 g_old = matmul(parent_old, cont6d_to_matrix(Cont6d{c[0], c[1], c[2], c[3], c[4], c[5]}));
+        const Vec3 bone = matvec(g_old, raw_dir(j));
+        const Mat3 same = quat_to_matrix(qbetween(raw_dir(j), bone));
+        const Mat3 turned = quat_to_matrix(qbetween(raw_dir(j), qrot(turn, bone)));
+        const Mat3 world = matmul(turned, transpose(same));  // the bone's turn, in world axes
+        const Mat3 m = matmul(transpose(parent_new), matmul(world, parent_old));
+        for (int col = 0; col < 2; ++col) {
+          const Vec3 v = matvec(m, Vec3{c[3 * col], c[3 * col + 1], c[3 * col + 2]});
+          for (int k = 0; k < 3; ++k) c[3 * col + k] = static_cast<float>(v[k]);
+        }
+        parent_old = g_old, parent_new = matmul(world, g_old);
+      }
+    }
+  }
+}
+
 Tensor recover_from_ric(const Tensor& features) {
   check_features(features, "recover_from_ric");
   const Shape& s = features.shape();

@@ -35,6 +35,27 @@ Tensor joints_to_features(const Tensor& joints, const FeatureOptions& opt = {}, 
 struct Quat;  // data/quaternion.h
 void recover_root(const float* clip, int64_t T, std::vector<Quat>& r_rot, std::vector<std::array<double, 3>>& r_pos);
 
+// The facing half-angles of T feature rows as recover_root accumulates them: θ_0 = start,
+// θ_t = θ_{t−1} + feature[0] of row t−1. Frame t faces quat (cos θ_t, 0, sin θ_t, 0) (world -> facing).
+std::vector<double> facing_angles(const float* rows, int64_t T, double start = 0);
+
+// HumanML3D's rotation features depend on the world's heading, where its positions and velocities
+// do not: inverse_kinematics_np measures every bone from a fixed rest direction in world axes
+// (shortest arcs), and each chain's first bone from the facing quaternion. A clip that has turned
+// since its first frame carries the turn in nearly every joint's 6D rotation (a turn in place of
+// the procedural corpus ends 2-3 std from where it started, its positions within 0.1).
+// shift_heading rewrites the 126 rotation features of n rows (263 each, un-normalised) in place as
+// joints_to_features gives them for the same bone directions in a world turned about +Y so that
+// frame t's facing half-angle theta[t] becomes theta[t] − delta (the bones' world directions are
+// turned by quat (cos δ, 0, sin δ, 0)). Every other feature is left as it is: they are measured
+// in the facing frame. The bone directions are those the rotations imply (FK from the facing
+// quaternion). Each local rotation is multiplied by the rotation that takes its implied bone onto
+// the turned one, so on joints_to_features's output the result is the turned world's features
+// exactly, a network's estimate keeps its magnitudes (a blurred early estimate stays blurred) and
+// any twist about a bone, turns compose (δ then −δ gives the rows back) and a turn of 0 changes
+// nothing.
+void shift_heading(float* rows, int64_t n, const double* theta, double delta);
+
 // recover_from_ric: un-normalised features (..., T, 263) -> joints (..., T, 22, 3).
 Tensor recover_from_ric(const Tensor& features);
 

@@ -87,6 +87,8 @@ inline Mat3 matmul(const Mat3& a, const Mat3& b) {
   return c;
 }
 
+inline Mat3 transpose(const Mat3& m) { return {m[0], m[3], m[6], m[1], m[4], m[7], m[2], m[5], m[8]}; }
+
 inline Cont6d matrix_to_cont6d(const Mat3& m) { return {m[0], m[3], m[6], m[1], m[4], m[7]}; }
 
 // Gram-Schmidt on the two stored columns: x = normalise(c0), z = normalise(x × c1), y = z × x,

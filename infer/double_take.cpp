@@ -49,6 +49,58 @@ int64_t scaled_skip(const nn::Mdm& model, const GaussianDiffusion& diffusion, co
       diffusion.num_steps() - 1);
 }
 
+// Un-normalised copies of n rows of 263 normalised features.
+std::vector<float> denormalized(const float* rows, int64_t n, const Tensor& mean, const Tensor& std) {
+  std::vector<float> d(static_cast<size_t>(n * data::kFeatures));
+  for (int64_t k = 0; k < n * data::kFeatures; ++k) {
+    const int64_t f = k % data::kFeatures;
+    d[static_cast<size_t>(k)] = rows[k] * std.data()[f] + mean.data()[f];
+  }
+  return d;
+}
+
+// Facing half-angles of frames [from, from + n) of row b of normalised rows x (B, T, 263), counted
+// from `start` at frame `from`.
+std::vector<double> row_facing(const Tensor& x, int64_t b, int64_t from, int64_t n, const Tensor& mean,
+                               const Tensor& std, double start = 0) {
+  return data::facing_angles(denormalized(frames(x, b, from), n, mean, std).data(), n, start);
+}
+
+// data::shift_heading on n normalised rows: only the rotation features are written back.
+void turn_rows(float* rows, int64_t n, const double* theta, double delta, const Tensor& mean, const Tensor& std) {
+  std::vector<float> d = denormalized(rows, n, mean, std);
+  data::shift_heading(d.data(), n, theta, delta);
+  for (int64_t t = 0; t < n; ++t)
+    for (int64_t f = data::feat::kRot; f < data::feat::kVel; ++f) {
+      const int64_t k = t * data::kFeatures + f;
+      rows[k] = (d[static_cast<size_t>(k)] - mean.data()[f]) / std.data()[f];
+    }
+}
+
+// Row b's first n frames hold rotation features turned for the headings enc[k] (counted from the
+// row's frame 0); turns each to the heading the row's own feature[0] integrates to, so that the
+// rotations agree with the trajectory again after frames before them changed their turning.
+void reconcile_heading(Tensor& rows, int64_t b, int64_t n, const std::vector<double>& enc, const Tensor& mean,
+                       const Tensor& std) {
+  const std::vector<double> act = row_facing(rows, b, 0, n, mean, std);
+  for (int64_t k = 0; k < n; ++k) {
+    const size_t u = static_cast<size_t>(k);
+    if (enc[u] != act[u]) turn_rows(frames(rows, b, k), 1, &enc[u], enc[u] - act[u], mean, std);
+  }
+}
+
+// The first take's denoiser, keeping the last clean estimate for the anchored cross-fade.
+class RecordingDenoiser final : public Denoiser {
+ public:
+  explicit RecordingDenoiser(Denoiser& inner) : inner_(inner) {}
+  Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) override { return last_ = inner_.predict_x0(x_t, t); }
+  const Tensor& last() const { return last_; }
+
+ private:
+  Denoiser& inner_;
+  Tensor last_;
+};
+
 }  // namespace
 
 int64_t double_take_steps(const nn::Mdm& model, const DoubleTakeOptions& opt, int64_t intervals) {
@@ -70,6 +122,54 @@ void blend_handshakes(Tensor& x, const std::vector<int64_t>& len, int64_t h) {
         prev[f] = tau, cur[f] = tau;
       }
     }
+  }
+}
+
+void blend_handshakes_anchored(Tensor& x, const Tensor& x0_hat, double signal, const std::vector<int64_t>& len,
+                               int64_t h, const Tensor& mean, const Tensor& std) {
+  PM_CHECK(x.ndim() == 3 && x.size(2) == data::kFeatures && x0_hat.shape() == x.shape(),
+           "blend_handshakes_anchored: expected rows and clean estimates of one shape (K, N, 263), got ", x.shape(),
+           " and ", x0_hat.shape());
+  const int64_t F = data::kFeatures;
+  const float s = static_cast<float>(signal);
+  // The clean estimate as the blends leave it: interval i's heading at its suffix counts the
+  // blended prefix that handshake i−1 gave it.
+  Tensor est = x0_hat.clone();
+  for (size_t i = 1; i < len.size(); ++i) {
+    const int64_t prev = static_cast<int64_t>(i) - 1, cur = static_cast<int64_t>(i), L = len[i - 1];
+    // Interval i−1's heading at the handshake's first frame is interval i's zero.
+    const std::vector<double> theta = row_facing(est, prev, 0, L, mean, std);
+    const double turn = theta[static_cast<size_t>(L - h)];
+    float* p0 = frames(est, prev, L - h);
+    float* c0 = frames(est, cur, 0);
+    std::vector<float> p_cur(p0, p0 + h * F);  // interval i−1's clean suffix in interval i's frame
+    turn_rows(p_cur.data(), h, theta.data() + (L - h), turn, mean, std);
+    std::vector<float> tau0(static_cast<size_t>(h * F));  // the clean blend, in interval i's frame
+    for (int64_t j = 0; j < h; ++j) {
+      const float a = static_cast<float>(j) / static_cast<float>(h);
+      float* xp = frames(x, prev, L - h + j);
+      float* xc = frames(x, cur, j);
+      for (int64_t f = 0; f < F; ++f) {
+        const size_t k = static_cast<size_t>(j * F + f);
+        const float moved = xp[f] + s * (p_cur[k] - p0[j * F + f]);
+        xc[f] = (1.0f - a) * moved + a * xc[f];
+        tau0[k] = (1.0f - a) * p_cur[k] + a * c0[j * F + f];
+      }
+    }
+    // Back into interval i−1's frame: the blend's own headings, from 0, turned by −turn.
+    std::vector<float> back(tau0);
+    const std::vector<double> theta_blend = data::facing_angles(denormalized(tau0.data(), h, mean, std).data(), h);
+    turn_rows(back.data(), h, theta_blend.data(), -turn, mean, std);
+    for (int64_t j = 0; j < h; ++j) {
+      float* xp = frames(x, prev, L - h + j);
+      const float* xc = frames(x, cur, j);
+      for (int64_t f = 0; f < F; ++f) {
+        const size_t k = static_cast<size_t>(j * F + f);
+        xp[f] = xc[f] + s * (back[k] - tau0[k]);
+      }
+    }
+    std::copy(back.begin(), back.end(), p0);
+    std::copy(tau0.begin(), tau0.end(), c0);
   }
 }
 
@@ -149,12 +249,27 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
     parts.push_back(std::make_unique<GuidedDenoiser>(model, text.narrow(0, a, n).clone(), std::vector<float>(n, opt.guidance),
                                                      std::vector<int64_t>(len.begin() + a, len.begin() + a + n)));
   }
-  ChunkedDenoiser first_denoiser(std::move(parts), starts);
+  ChunkedDenoiser chunked(std::move(parts), starts);
+  RecordingDenoiser first_denoiser(chunked);
+  const bool anchor = opt.anchor_heading && F == data::kFeatures;  // HumanML3D's features only
   SampleOptions so;
   so.gen = &gen;
-  if (opt.first_take) so.after_step = [&](int64_t, Tensor& x) { blend_handshakes(x, len, h); };
+  if (opt.first_take && anchor)
+    so.after_step = [&](int64_t t, Tensor& x) {
+      blend_handshakes_anchored(x, first_denoiser.last(), std::sqrt(diffusion.alpha_bar_prev(t)), len, h, mean, std);
+    };
+  else if (opt.first_take)
+    so.after_step = [&](int64_t, Tensor& x) { blend_handshakes(x, len, h); };
   so.progress = shifted(opt.progress, 0, total_steps);
   Tensor x = sample(diffusion, first_denoiser, Shape{K, N, F}, so);  // (K, N, F), normalised
+  if (opt.first_take && anchor)  // the last step's blend changed each prefix's turning; its mid follows
+    for (int64_t i = 1; i < K; ++i) {
+      const int64_t L = len[static_cast<size_t>(i)];
+      std::vector<double> enc = row_facing(x, i, 0, L, mean, std);
+      const std::vector<double> own = row_facing(first_denoiser.last(), i, 0, L, mean, std);
+      std::copy(own.begin() + h, own.begin() + (L - h), enc.begin() + h);
+      reconcile_heading(x, i, L, enc, mean, std);
+    }
   if (opt.first_take_rows) *opt.first_take_rows = x.clone();
 
   // ---- Second take: one unconditional row per transition, inpainted with the soft mask.
@@ -163,12 +278,19 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
     // The mask is one value per frame (blend_known broadcasts it over the features).
     Tensor rows = Tensor::zeros(Shape{K - 1, N2, F}), mask = Tensor::zeros(Shape{K - 1, N2, 1});
     std::vector<int64_t> m(static_cast<size_t>(K));
+    std::vector<std::vector<double>> x_theta;  // each first-take row's headings (rotations agree with them)
+    for (int64_t i = 0; anchor && i < K; ++i) x_theta.push_back(row_facing(x, i, 0, len[static_cast<size_t>(i)], mean, std));
     for (int64_t i = 0; i < K; ++i) m[static_cast<size_t>(i)] = len[static_cast<size_t>(i)] - 2 * h;
     for (int64_t i = 0; i + 1 < K; ++i) {
       const int64_t mi = m[static_cast<size_t>(i)], mj = m[static_cast<size_t>(i + 1)];
       copy_frames(rows, i, 0, x, i, h, mi);                 // mid_i
       copy_frames(rows, i, mi, x, i, mi + h, h);            // right_i (the handshake)
       copy_frames(rows, i, mi + h, x, i + 1, h, mj);        // mid_{i+1}
+      if (anchor) {  // ... in interval i's frame, where it starts at interval i's heading at the handshake
+        const double turn = x_theta[static_cast<size_t>(i)][static_cast<size_t>(mi + h)];  // frame len_i − h
+        const double* theta = x_theta[static_cast<size_t>(i + 1)].data() + h;
+        turn_rows(frames(rows, i, mi + h), mj, theta, -turn, mean, std);
+      }
       const std::vector<float> mk = second_take_mask(N2, mi, opt);
       std::copy(mk.begin(), mk.end(), mask.data() + i * N2);
     }
@@ -190,13 +312,27 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
 
     // Rebuild the interval rows from the first take and the refined transitions (§4.4 step 6).
     Tensor rebuilt = x.clone();
+    std::vector<std::vector<double>> enc = x_theta;  // the headings each rebuilt frame's rotations are for
     for (int64_t i = 0; i + 1 < K; ++i) {
       const int64_t mi = m[static_cast<size_t>(i)], li = len[static_cast<size_t>(i)];
       copy_frames(rebuilt, i, h + mi - b, y, i, mi - b, b);  // the last b frames of mid_i
       copy_frames(rebuilt, i, h + mi, y, i, mi, li - h - mi);  // the handshake, end of row i
       copy_frames(rebuilt, i + 1, 0, y, i, mi, h);           // ... and start of row i+1
       copy_frames(rebuilt, i + 1, h, y, i, mi + h, b);       // the first b frames of mid_{i+1}
+      if (anchor) {
+        // The headings the copied rotations were made for, in row i's count: the left blend's
+        // follow mid_i's; the handshake (kept) and the right blend's follow the first take's
+        // handshake. Row i+1 counts from the handshake's start.
+        const std::vector<double>& xi = x_theta[static_cast<size_t>(i)];
+        const std::vector<double> left = row_facing(y, i, 0, mi, mean, std, xi[static_cast<size_t>(h)]);
+        const std::vector<double> right = row_facing(y, i, mi, h + b, mean, std, xi[static_cast<size_t>(h + mi)]);
+        std::copy(left.end() - b, left.end(), enc[static_cast<size_t>(i)].begin() + (h + mi - b));
+        std::copy(right.begin(), right.begin() + h, enc[static_cast<size_t>(i)].begin() + (h + mi));
+        turn_rows(frames(rebuilt, i + 1, 0), h + b, right.data(), right[0], mean, std);
+        for (int64_t k = 0; k < h + b; ++k) enc[static_cast<size_t>(i + 1)][static_cast<size_t>(k)] = right[static_cast<size_t>(k)] - right[0];
+      }
     }
+    for (int64_t i = 0; anchor && i < K; ++i) reconcile_heading(rebuilt, i, len[static_cast<size_t>(i)], enc[static_cast<size_t>(i)], mean, std);
     x = std::move(rebuilt);
   }
 
@@ -222,6 +358,18 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
     at += n;
   }
   mf.features = data::denormalize(out, mean, std);
+  if (anchor) {  // every interval's rotations into interval 0's frame: the whole motion's own features
+    const std::vector<double> theta = data::facing_angles(mf.features.data(), total);
+    int64_t from = len[0];
+    for (int64_t i = 1; i < K; ++i) {
+      const int64_t n = len[static_cast<size_t>(i)] - h;
+      const double zero = theta[static_cast<size_t>(from - h)];  // interval i's frame 0
+      std::vector<double> own(theta.begin() + from, theta.begin() + from + n);
+      for (double& a : own) a -= zero;
+      data::shift_heading(mf.features.data() + from * F, n, own.data(), -zero);
+      from += n;
+    }
+  }
   mf.joints = data::recover_from_ric(mf.features);
   mf.lengths = {total};
   mf.texts = texts;

@@ -12,6 +12,26 @@
 //                covers the handshake).
 //   stitch       interval 0 whole, then each interval without its first h frames (§4.4 step 7).
 //
+// Heading anchors (an option, `anchor_heading`, off by default: the original's code cross-fades
+// the features as they are). HumanML3D's 6D rotation features carry the heading turned since a
+// clip's first frame (data::shift_heading), and every interval is sampled as a clip of its own,
+// facing +Z at its frame 0. So the same handshake frame has other rotation features in interval
+// i−1, which may have turned by then, than in interval i, and the original cross-fade puts the
+// turned rotations into interval i's prefix: after a turn in place the next interval starts from
+// rotations no clip starts with (2-3 std out), and a run after it comes out at 4.2 m/s where the
+// run alone goes at 2-3. With anchors:
+//   - each handshake is cross-faded in interval i's frame: interval i−1's suffix turned by its
+//     heading at the handshake's start, and the blend turned back for interval i−1. The rows are
+//     noisy: the turn is applied to the step's clean estimate x̂0 and added to x_{t−1} scaled by
+//     √ᾱ_{t−1}, the part of x_{t−1} that is signal;
+//   - the second take turns mid_{i+1} into interval i's frame, and its output back;
+//   - wherever frames before others changed their turning (the last step's blend, the
+//     re-generated blends), the later frames' rotations are turned to match;
+//   - the stitched features are turned into interval 0's frame, as joints_to_features gives them
+//     for the whole motion.
+// Only the 126 rotation features are turned; joints come from the positions. It removes the fast
+// mode above but, on `eval doubletake`, not the accuracy gap (README), so it is not the default.
+//
 // Chunking: `max_rows` bounds the rows of one network forward (default 32; the built-in prior then
 // needs about 0.25 GB plus 6.5 MB per interval, 0.8 GB for 10 minutes). The noise is drawn for the whole batch
 // and each row's forward depends on that row alone, so any chunk size gives the same bits.
@@ -43,6 +63,7 @@ struct DoubleTakeOptions {
   bool first_take = true;    // false (--second-take-only): no handshake blending in the first take
   bool second_take = true;   // false: --first-take-only
   SoftMask mask = SoftMask::kCode;
+  bool anchor_heading = false;  // true: heading anchors for the rotation features (above; not in the original)
   float m_hard = 0.85f, m_soft = 0.0f;  // the ramp's ends (the paper's names; the code's values)
   int64_t steps = 0;     // respaced sampling steps (0: the model's default)
   int64_t max_rows = 32;  // rows per network forward (0: all); guided rows count twice
@@ -62,6 +83,13 @@ int64_t double_take_steps(const nn::Mdm& model, const DoubleTakeOptions& opt, in
 
 // The first take's handshake cross-fade on rows x (K, N, F) with lengths len, in place (§4.3).
 void blend_handshakes(Tensor& x, const std::vector<int64_t>& len, int64_t h);
+
+// The same with heading anchors: x (K, N, F) are the rows after a step, x0_hat the step's clean
+// estimate (both normalised with mean/std), signal = √ᾱ of x's noise level (1 for clean rows).
+// Afterwards every feature but the rotations is identical in both copies of a handshake, and the
+// rotations of interval i−1's copy are interval i's turned by interval i−1's heading there.
+void blend_handshakes_anchored(Tensor& x, const Tensor& x0_hat, double signal, const std::vector<int64_t>& len,
+                               int64_t h, const Tensor& mean, const Tensor& std);
 
 // The second take's soft mask for one transition row of n2 frames whose handshake starts at m
 // (mask 1 = keep the first take's frame).

@@ -87,6 +87,7 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
                 {"guidance", opt.dt.guidance},      {"steps", opt.dt.steps},
                 {"soft_mask", opt.dt.mask == infer::SoftMask::kPaper ? "paper" : "code"},
                 {"m_hard", opt.dt.m_hard},          {"m_soft", opt.dt.m_soft},
+                {"anchor_heading", opt.dt.anchor_heading},
                 {"seed", opt.dt.seed}};
   const int64_t F = model.config.input_feats();
   // The real row: the prompts' own motions, and random windows of `win` frames inside real clips.
@@ -156,6 +157,16 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
             ++n;
           }
         lengths[static_cast<size_t>(row)] = n;
+        // Scored as a clip of its own: with anchors the stitched rotations are in interval 0's
+        // frame, so turn them to face the way the window's first frame does.
+        if (d.anchor_heading && F == data::kFeatures && n > 0) {
+          int64_t first = 0;
+          while (mf.segment[static_cast<size_t>(first)] != k || mf.frame_kind[static_cast<size_t>(first)] == data::kFrameHandshake) ++first;
+          float* w = feats.data() + row * max_len * F;
+          const double zero = data::facing_angles(mf.features.data(), first + 1).back();
+          const std::vector<double> theta = data::facing_angles(w, n, zero);
+          data::shift_heading(w, n, theta.data(), zero);
+        }
       }
       // Transition k (between intervals k and k+1): the handshake ends where segment k + 1 begins.
       for (int64_t f = 1; f < T; ++f)

@@ -3,9 +3,11 @@
 // errors. The motions are built here by forward kinematics on reference_offsets().
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <functional>
+#include <numbers>
 #include <string>
 #include <vector>
 
@@ -225,6 +227,64 @@ TEST(MotionRepr, PureTurnGivesHalfTheYawIncrement) {
   const double hx = p[3 * kLeftHip] - p[0], hz = p[3 * kLeftHip + 2] - p[2];
   const double heading = std::atan2(-hz, hx);  // the +X hip direction rotated by the yaw
   EXPECT_NEAR(heading, omega * 150, 1e-4);
+}
+
+TEST(MotionRepr, RotationFeaturesCarryTheHeadingAndPositionsDoNot) {
+  // The same poses, before and after a turn of the body in place by 1.2 rad: the positions in the
+  // facing frame are unchanged, while the 6D rotations of the hips, knees, collars and shoulders
+  // move by up to ~1 (shortest arcs measured in world axes, spec §3.1). This is what shift_heading
+  // is for.
+  const int64_t T = 340;
+  const Tensor joints = make_motion(T, [](int64_t t) {
+    Pose p = walk_pose(0, 0.0);
+    p.yaw = 1.2 * std::clamp<double>((static_cast<double>(t) - 100) / 60, 0, 1);
+    return p;
+  });
+  const Tensor f = joints_to_features(joints);
+  const int64_t a = 10, b = T - 20;  // standing before and after the turn, away from the smoothing's reach
+  EXPECT_LT(max_abs_diff(row(f, a) + feat::kRic, row(f, b) + feat::kRic, feat::kRot - feat::kRic), kTol);
+  EXPECT_GT(max_abs_diff(row(f, a) + feat::kRot, row(f, b) + feat::kRot, feat::kVel - feat::kRot), 0.5f);
+  // Shifting the later frame's heading back to the start gives the start's rotations.
+  std::vector<float> later(row(f, b), row(f, b) + kFeatures);
+  const std::vector<double> theta = facing_angles(f.data(), T - 1);
+  shift_heading(later.data(), 1, &theta[b], theta[b] - theta[a]);
+  EXPECT_LT(max_abs_diff(later.data() + feat::kRot, row(f, a) + feat::kRot, feat::kVel - feat::kRot), kTol);
+}
+
+TEST(MotionRepr, ShiftHeadingIsJointsToFeaturesInATurnedWorld) {
+  // Turn a wandering motion's world by ψ about +Y and take its features without canonicalising:
+  // from frame 1 on (frame 0's facing is the identity by the quirk) every rotation feature is
+  // shift_heading of the original's with δ = ψ/2 (the facing half-angles drop by ψ/2); nothing
+  // else changes.
+  const int64_t T = 120;
+  const Tensor joints = make_motion(T, [T](int64_t t) { return wander_pose(t, T); });
+  FeatureOptions raw;
+  raw.canonicalize = false;
+  const Tensor f = joints_to_features(joints, raw);
+  for (const double psi : {0.9, -2.6, 3.1}) {
+    Tensor turned = joints.clone();
+    const Quat q = quat_about_y(psi);
+    for (int64_t k = 0; k < T * kJoints; ++k) {
+      float* p = turned.data() + 3 * k;
+      const Vec3 v = qrot(q, Vec3{p[0], p[1], p[2]});
+      for (int c = 0; c < 3; ++c) p[c] = static_cast<float>(v[c]);
+    }
+    const Tensor g = joints_to_features(turned, raw);
+    const std::vector<double> theta = facing_angles(f.data(), T - 1), theta_g = facing_angles(g.data(), T - 1);
+    std::vector<float> shifted = f.to_vector();
+    shift_heading(shifted.data() + kFeatures, T - 2, &theta[1], psi / 2);
+    for (int64_t t = 1; t < T - 1; ++t) {
+      // Facing angles are half-angles, defined up to π: compare them on the circle.
+      EXPECT_NEAR(std::remainder(theta_g[t] - theta[t] + psi / 2, std::numbers::pi), 0.0, 1e-4) << t;
+      EXPECT_LT(max_abs_diff(shifted.data() + t * kFeatures, row(g, t), kFeatures), kTol) << "psi " << psi << " frame " << t;
+    }
+    // And back: shifting by −ψ/2 from the turned world's angles restores the original.
+    std::vector<float> back(shifted);
+    std::vector<double> theta_shifted(theta.begin() + 1, theta.end());
+    for (double& a : theta_shifted) a -= psi / 2;
+    shift_heading(back.data() + kFeatures, T - 2, theta_shifted.data(), -psi / 2);
+    EXPECT_LT(max_abs_diff(back.data() + kFeatures, f.data() + kFeatures, (T - 2) * kFeatures), kTol);
+  }
 }
 
 TEST(MotionRepr, FootContactsPlantedVersusMoving) {

@@ -1,13 +1,16 @@
 // DoubleTake with a tiny prior trained for a few steps: the handshake cross-fade and the soft masks
 // against the spec's numbers, the stitched layout (length, segments, frame kinds), that the second
 // take changes only the blend frames, chunk- and thread-invariance to the bit, and the prompt-file
-// formats with their errors.
+// formats with their errors; the heading anchors on a motion that turns, and in the takes.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
 #include <unistd.h>
 
+#include "data/motion_repr.h"
+#include "data/quaternion.h"
+#include "data/synth/families.h"
 #include "infer/double_take.h"
 #include "infer/generate.h"
 #include "support/expect.h"
@@ -22,6 +25,42 @@ namespace {
 namespace fs = std::filesystem;
 using infer::DoubleTakeOptions;
 using infer::Interval;
+
+
+// The rotation features of n normalised rows as if each frame faced +Z (data::shift_heading by its
+// own heading, counted from the rows' first frame): what the heading anchors must preserve.
+std::vector<float> heading_free(const float* rows, int64_t n, const Tensor& mean, const Tensor& std) {
+  std::vector<float> d(static_cast<size_t>(n * 263));
+  for (int64_t k = 0; k < n * 263; ++k) d[static_cast<size_t>(k)] = rows[k] * std.data()[k % 263] + mean.data()[k % 263];
+  const std::vector<double> theta = data::facing_angles(d.data(), n);
+  for (int64_t t = 0; t < n; ++t) data::shift_heading(d.data() + t * 263, 1, &theta[static_cast<size_t>(t)], theta[static_cast<size_t>(t)]);
+  std::vector<float> rot;
+  for (int64_t t = 0; t < n; ++t) rot.insert(rot.end(), d.begin() + t * 263 + 67, d.begin() + t * 263 + 193);
+  return rot;
+}
+
+float max_abs_diff(const std::vector<float>& a, const std::vector<float>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  float m = 0;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) m = std::max(m, std::abs(a[i] - b[i]));
+  return m;
+}
+
+// A body holding one pose (an idle clip's first frame) that turns in place by 1.5 rad over frames
+// [10, 50) and then stands: (T, 22, 3).
+Tensor turning_in_place(int64_t T) {
+  const Tensor pose = data::synth::generate_family_clip("idle", 3, 0).joints;
+  Tensor out = Tensor::empty(Shape{T, 22, 3});
+  const float* p = pose.data();
+  for (int64_t t = 0; t < T; ++t) {
+    const data::Quat q = data::quat_about_y(1.5 * std::clamp((static_cast<double>(t) - 10) / 40, 0.0, 1.0));
+    for (int j = 0; j < 22; ++j) {
+      const data::Vec3 v = data::qrot(q, data::Vec3{p[3 * j] - p[0], p[3 * j + 1], p[3 * j + 2] - p[2]});
+      for (int c = 0; c < 3; ++c) out.data()[(t * 22 + j) * 3 + c] = static_cast<float>(v[c]);
+    }
+  }
+  return out;
+}
 
 class DoubleTake : public testing::TinyPriorSuite {
  protected:
@@ -50,6 +89,66 @@ TEST_F(DoubleTake, HandshakeCrossFadeIsTheCodesLinearRamp) {
   EXPECT_FLOAT_EQ(x.data()[0], 10);      // before the handshake: untouched
   EXPECT_FLOAT_EQ(x.data()[5], 10);      // past row 0's length: untouched
   EXPECT_FLOAT_EQ(x.data()[6 + 4], 20);  // after the handshake: untouched
+}
+
+TEST_F(DoubleTake, AnchoredCrossFadeOfAContinuationChangesNothing) {
+  // Interval 0 turns in place by 1.5 rad and stands; interval 1 is the same motion from interval
+  // 0's last 20 frames on, as a clip of its own (facing +Z at its frame 0). Its handshake frames are
+  // the same poses, so the anchored cross-fade (clean rows, signal 1) must leave both copies as they
+  // are; the original's, which blends rotations measured in the two headings, moves them by > 0.5.
+  const Tensor joints = turning_in_place(200);
+  const Tensor a = data::joints_to_features(joints);  // 199 rows; the handshake is rows [179, 199)
+  const Tensor b = data::joints_to_features(joints.narrow(0, 179, 21).clone());  // 20 rows
+  Tensor x = Tensor::zeros(Shape{2, 199, 263});
+  std::memcpy(x.data(), a.data(), a.numel() * sizeof(float));
+  std::memcpy(x.data() + 199 * 263, b.data(), b.numel() * sizeof(float));
+  const Tensor mean = Tensor::zeros(Shape{263}), std = Tensor::ones(Shape{263});
+  Tensor anchored = x.clone(), raw = x.clone();
+  infer::blend_handshakes_anchored(anchored, x, 1.0, {199, 20}, 20, mean, std);
+  infer::blend_handshakes(raw, {199, 20}, 20);
+  auto diff = [&](const Tensor& y, int64_t row, int64_t from) {
+    float m = 0;
+    for (int64_t k = 0; k < 20 * 263; ++k) {
+      const int64_t at = (row * 199 + from) * 263 + k;
+      m = std::max(m, std::abs(y.data()[at] - x.data()[at]));
+    }
+    return m;
+  };
+  // float32 features through double rotations and back: 1e-4 (as the representation's own tests).
+  EXPECT_LT(diff(anchored, 0, 179), 1e-4f);
+  EXPECT_LT(diff(anchored, 1, 0), 1e-4f);
+  EXPECT_GT(diff(raw, 1, 0), 0.5f);
+}
+
+TEST_F(DoubleTake, AnchorsTurnTheSignalAndCrossFadeTheNoiseAsTheOriginal) {
+  // Rows x = x̂0 + n: the noise n is cross-faded exactly as the original does, the turn is added
+  // scaled by the signal coefficient, and with signal 0 the result is the original's, to the bit.
+  const Tensor joints = turning_in_place(200);
+  const Tensor a = data::joints_to_features(joints), b = data::joints_to_features(joints.narrow(0, 100, 100).clone());
+  Tensor x0 = Tensor::zeros(Shape{2, 199, 263});
+  std::memcpy(x0.data(), a.data(), a.numel() * sizeof(float));
+  std::memcpy(x0.data() + 199 * 263, b.data(), b.numel() * sizeof(float));
+  const auto [mean, std] = infer::model_normalization(*model_);
+  x0 = data::normalize(x0, mean, std);
+  Generator gen(4);
+  const Tensor noise = Tensor::randn(x0.shape(), gen);
+  Tensor noisy = x0.clone();
+  for (int64_t k = 0; k < x0.numel(); ++k) noisy.data()[k] += noise.data()[k];
+  Tensor clean = x0.clone(), with_noise = noisy.clone(), unturned = noisy.clone(), raw = noisy.clone();
+  const std::vector<int64_t> len = {150, 99};
+  infer::blend_handshakes_anchored(clean, x0, 1.0, len, 20, mean, std);
+  infer::blend_handshakes_anchored(with_noise, x0, 1.0, len, 20, mean, std);
+  infer::blend_handshakes_anchored(unturned, x0, 0.0, len, 20, mean, std);
+  infer::blend_handshakes(raw, len, 20);
+  EXPECT_EQ(unturned.to_vector(), raw.to_vector());
+  Tensor noise_faded = noise.clone();
+  infer::blend_handshakes(noise_faded, len, 20);
+  for (int64_t k = 0; k < x0.numel(); ++k)
+    ASSERT_NEAR(with_noise.data()[k] - clean.data()[k], noise_faded.data()[k], 1e-4f) << k;
+  // And the turn really happened: interval 0 had turned 1.5 rad by frame 130.
+  float moved = 0;
+  for (int64_t k = 0; k < 20 * 263; ++k) moved = std::max(moved, std::abs(clean.data()[199 * 263 + k] - raw.data()[199 * 263 + k] + noise_faded.data()[199 * 263 + k]));
+  EXPECT_GT(moved, 0.5f);
 }
 
 TEST_F(DoubleTake, SoftMasksFollowTheCodeAndThePaper) {
@@ -109,8 +208,11 @@ TEST_F(DoubleTake, StitchesIntervalsWithSegmentsAndFrameKinds) {
   data::validate_motion_file(mf);
 }
 
-TEST_F(DoubleTake, TheSecondTakeChangesOnlyTheBlendFrames) {
+class DoubleTakeModes : public DoubleTake, public ::testing::WithParamInterface<bool> {};
+
+TEST_P(DoubleTakeModes, TheSecondTakeChangesOnlyTheBlendFrames) {
   DoubleTakeOptions o = options();
+  o.anchor_heading = GetParam();
   const data::MotionFile full = infer::double_take(*model_, intervals(), o);
   o.second_take = false;
   const data::MotionFile first = infer::double_take(*model_, intervals(), o);
@@ -119,16 +221,28 @@ TEST_F(DoubleTake, TheSecondTakeChangesOnlyTheBlendFrames) {
   EXPECT_EQ(blends, 0);
   // Mask 1 keeps the first take's x̂0, and the last step returns x̂0 itself, so every frame but the
   // blends (mask < 1) comes out as the first take made it (up to the float rounding of coef1_0).
+  // With heading anchors the rotations are compared with each frame turned to face +Z: the
+  // stitched ones are in interval 0's heading, which the re-generated blends change for every
+  // later interval (as they move its joints), and they went through the turns into and out of the
+  // second take's rows (float32 rounding: 1e-4).
   const int64_t F = 263;
+  const Tensor zero = Tensor::zeros(Shape{F}), one = Tensor::ones(Shape{F});
+  const std::vector<float> rot_full = heading_free(full.features.data(), 275, zero, one);
+  const std::vector<float> rot_first = heading_free(first.features.data(), 275, zero, one);
   double changed_blend = 0;
   for (int64_t f = 0; f < 275; ++f)
     for (int64_t c = 0; c < F; ++c) {
-      const float a = full.features.data()[f * F + c], b = first.features.data()[f * F + c];
+      const bool rot = o.anchor_heading && c >= 67 && c < 193;
+      const float a = rot ? rot_full[f * 126 + c - 67] : full.features.data()[f * F + c];
+      const float b = rot ? rot_first[f * 126 + c - 67] : first.features.data()[f * F + c];
       if (full.frame_kind[f] == data::kFrameBlend) changed_blend += std::abs(a - b);
-      else ASSERT_NEAR(a, b, 1e-5 * (1 + std::abs(b))) << "frame " << f << " feature " << c;
+      else ASSERT_NEAR(a, b, (rot ? 1e-4 : 1e-5) * (1 + std::abs(b))) << "frame " << f << " feature " << c;
     }
   EXPECT_GT(changed_blend, 1.0);  // and the blends were re-generated
 }
+
+INSTANTIATE_TEST_SUITE_P(OriginalAndAnchored, DoubleTakeModes, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& p) { return p.param ? "anchored" : "original"; });
 
 // In fp32 and, where the CPU has it, on the bf16 inference path (the samplers' default there):
 // its rows are independent and its sums whole-K, so chunking and threads keep the bits too.
@@ -158,6 +272,19 @@ TEST_F(DoubleTake, ChunksAndThreadsGiveTheSameBits) {
   if (refs.size() == 2) {
     EXPECT_NE(refs[0], refs[1]) << "bf16 really ran";
   }
+  // The heading anchors work row by row too.
+  DoubleTakeOptions o = options();
+  o.anchor_heading = true;
+  o.max_rows = 0;
+  const std::vector<float> ref = infer::double_take(*model_, intervals(), o).features.to_vector();
+  EXPECT_NE(ref, refs[0]);
+  o.max_rows = 3;
+  EXPECT_EQ(infer::double_take(*model_, intervals(), o).features.to_vector(), ref);
+  const int threads = num_threads();
+  set_num_threads(1);
+  o.max_rows = 0;
+  EXPECT_EQ(infer::double_take(*model_, intervals(), o).features.to_vector(), ref);
+  set_num_threads(threads);
 }
 
 TEST_F(DoubleTake, TheTwoCopiesOfEachHandshakeAreIdenticalAfterTheFirstTake) {
@@ -168,11 +295,29 @@ TEST_F(DoubleTake, TheTwoCopiesOfEachHandshakeAreIdenticalAfterTheFirstTake) {
   infer::double_take(*model_, iv, o);
   const std::vector<int64_t> len = infer::double_take_lengths(iv, o, 196);
   ASSERT_EQ(rows.shape(), (Shape{4, 100, 263}));
+  // The original's cross-fade makes them identical to the bit.
   for (int64_t i = 1; i < 4; ++i)
     for (int64_t j = 0; j < 20; ++j)
       for (int64_t f = 0; f < 263; ++f)
         ASSERT_EQ(rows.data()[((i - 1) * 100 + len[i - 1] - 20 + j) * 263 + f], rows.data()[(i * 100 + j) * 263 + f])
             << "transition " << i << " frame " << j;
+  // With heading anchors every feature but the rotations to the bit; the rotations are the same
+  // poses in the two intervals' headings (equal once each frame is turned to face +Z; float32
+  // rounding through the turns: 1e-4).
+  const auto [mean, std] = infer::model_normalization(*model_);
+  o.anchor_heading = true;
+  infer::double_take(*model_, iv, o);
+  for (int64_t i = 1; i < 4; ++i) {
+    for (int64_t j = 0; j < 20; ++j)
+      for (int64_t f = 0; f < 263; ++f)
+        if (f < 67 || f >= 193)
+          ASSERT_EQ(rows.data()[((i - 1) * 100 + len[i - 1] - 20 + j) * 263 + f], rows.data()[(i * 100 + j) * 263 + f])
+              << "transition " << i << " frame " << j;
+    const std::vector<float> prev = heading_free(rows.data() + (i - 1) * 100 * 263, len[i - 1], mean, std);
+    const std::vector<float> cur = heading_free(rows.data() + i * 100 * 263, 20, mean, std);
+    EXPECT_LT(max_abs_diff(std::vector<float>(prev.end() - 20 * 126, prev.end()), cur), 1e-4f) << "transition " << i;
+  }
+  o.anchor_heading = false;
   // Without the blending (--second-take-only) they differ.
   o.first_take = false;
   infer::double_take(*model_, iv, o);
