@@ -162,6 +162,10 @@ void add_train(CLI::App& app) {
   com->add_flag("--prior-dropout", m->block.prior_dropout, "Dropout inside the frozen prior too (the original's accident)");
   com->add_option("--canon-gain", m->block.canon_gain, "Scale of the canon numbers in the diffusion (1: the original's "
                   "tenths; 10: the motion's scale)")->capture_default_str()->check(CLI::PositiveNumber);
+  com->add_flag("--block-words", m->block_words, "Give the block its own bag of words over the training captions' "
+                "vocabulary (text mode; for priors whose text encoder lacks the interaction words; not in the original)");
+  com->add_flag("--person-roles", m->block.person_roles, "Tell the block which person owns the canon frame (person 0) "
+                "with a learned role token (not in the original)");
   com->add_option("--prior-precision", m->prior_precision, "The frozen prior's linear layers: fp32 (exact) or bf16 "
                                                            "(AVX512-BF16: faster; the block's own precision is --precision)")
       ->capture_default_str()

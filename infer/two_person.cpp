@@ -89,7 +89,7 @@ Tensor CoupledDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>
     std::vector<Tensor> xs;
     for (int64_t p = 0; p < P; ++p) xs.push_back(person_rows(x_t, p, S));
     const IndexTensor tt(Shape{S}, std::vector<int64_t>(t.begin(), t.begin() + S));
-    return concat(model_.forward_persons(xs, tt, text_, uncond_), 0);
+    return concat(model_.forward_persons(xs, tt, text_, uncond_, {}, {}, words_), 0);
   }
   // The priors alone, one forward over every person's frames; the canon frame is given.
   const Tensor text = concat(std::vector<Tensor>(static_cast<size_t>(P), text_), 0);
@@ -123,6 +123,7 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
   const float gain = canon_gain(model);
   for (int64_t i = 0; i < canon.numel(); ++i) canon.data()[i] *= gain;
   CoupledDenoiser denoiser(model, P, text, {}, opt.block, canon);
+  denoiser.set_words(model.bag_of_words(rows));
   const Tensor z = run(model, denoiser, Shape{P * S, 1 + opt.frames, F}, opt, nullptr);
   return persons_to_motion_file(model, z, P, rows);
 }

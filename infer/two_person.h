@@ -30,6 +30,9 @@ class CoupledDenoiser : public Denoiser {
                   bool block = true, Tensor canon = Tensor());
   // x_t (P·S, 1+T, F) -> x̂0 (P·S, 1+T, F); t must be equal across the persons of a sample.
   Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) override;
+  // A block with block_words reads the prompts' bag of words (S, |V|) (ComMdm::bag_of_words);
+  // without, zeros.
+  void set_words(Tensor words) { words_ = std::move(words); }
 
  private:
   const nn::ComMdm& model_;
@@ -38,6 +41,7 @@ class CoupledDenoiser : public Denoiser {
   std::vector<uint8_t> uncond_;
   bool block_;
   Tensor canon_;
+  Tensor words_;
 };
 
 // The canon numbers of the identity pose (no rotation, at the origin): (c0, c1, c2, c3) = (0.1, 0, 0, 0).

@@ -7,13 +7,15 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
+#include <cctype>
 
 namespace pm::nn {
 
 namespace {
 const char* kComKeys[] = {"multi_backbone_split", "multi_func", "multi_num_layers", "predict_6dof",
                           "multi_heads",          "multi_ff_size", "multi_dropout", "prior_dropout",
-                          "canon_gain"};
+                          "canon_gain",           "person_roles",  "block_words"};
 
 template <class V>
 void read(const nlohmann::json& j, const char* key, V& out) { read_config_key(j, key, out, "ComMDM config"); }
@@ -38,6 +40,8 @@ nlohmann::json ComMdmConfig::to_json() const {
   j["multi_dropout"] = dropout;
   j["prior_dropout"] = prior_dropout;
   j["canon_gain"] = canon_gain;
+  if (person_roles) j["person_roles"] = true;  // absent: the original's block, as converted files have it
+  if (!block_words.empty()) j["block_words"] = block_words;
   return j;
 }
 
@@ -56,6 +60,15 @@ ComMdmConfig ComMdmConfig::from_json(const nlohmann::json& j) {
   read(j, "multi_dropout", c.dropout);
   read(j, "prior_dropout", c.prior_dropout);
   read(j, "canon_gain", c.canon_gain);
+  read(j, "person_roles", c.person_roles);
+  if (j.contains("block_words")) {
+    PM_CHECK(j["block_words"].is_array(), "ComMDM config: block_words must be an array of words, got ",
+             j["block_words"].type_name());
+    for (const auto& w : j["block_words"]) {
+      PM_CHECK(w.is_string() && !w.get<std::string>().empty(), "ComMDM config: block_words must hold non-empty strings, got ", w.dump());
+      c.block_words.push_back(w.get<std::string>());
+    }
+  }
   bool six_dof = true;
   read(j, "predict_6dof", six_dof);
   PM_CHECK(six_dof, "ComMDM config: predict_6dof must be true (the original crashes without the canon head, spec §5.1)");
@@ -96,6 +109,9 @@ MultiPersonBlock::MultiPersonBlock(const ComMdmConfig& c, Generator& init) {
   lo.dropout = c.dropout;
   lo.activation = Activation::gelu;
   model = &register_module("model", std::make_unique<TransformerEncoder>(lo, static_cast<int>(c.layers), init));
+  if (c.person_roles) role_emb = &register_module("role_emb", std::make_unique<Embedding>(2, D, init));  // last: the rest inits as without
+  if (!c.block_words.empty())
+    words = &register_module("words", std::make_unique<Linear>(static_cast<int64_t>(c.block_words.size()), D, init));
 }
 
 ComMdm::ComMdm(const ComMdmConfig& c, Generator& init) : Mdm((c.validate(), c.prior), init, c.split), com_config(c) {
@@ -119,7 +135,8 @@ void ComMdm::train(bool on) {
 }
 
 std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, const IndexTensor& t, const Tensor& text,
-                                            const std::vector<uint8_t>& uncond, const std::vector<int>& which) const {
+                                            const std::vector<uint8_t>& uncond, const std::vector<int>& which,
+                                            const std::vector<std::vector<int64_t>>& roles, const Tensor& words) const {
   const int64_t F = config.input_feats(), D = config.latent_dim;
   const size_t P = x_t.size();
   PM_CHECK(P >= 2, "ComMDM: expected at least 2 persons, got ", P);
@@ -134,6 +151,17 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
   if (out_persons.empty())
     for (size_t p = 0; p < P; ++p) out_persons.push_back(static_cast<int>(p));
   for (int p : out_persons) PM_CHECK(p >= 0 && static_cast<size_t>(p) < P, "ComMDM: no person ", p, " of ", P);
+  const int64_t V = static_cast<int64_t>(com_config.block_words.size());
+  PM_CHECK(!words.defined() || (V > 0 && words.shape() == (Shape{B, V})), "ComMDM: expected a bag of words of shape [",
+           B, ", ", V, "] (block_words), got ", words.shape());
+  const Tensor bag = multi_person->words == nullptr ? Tensor()
+                     : words.defined()              ? multi_person->words->forward(words)
+                                                    : multi_person->words->forward(Tensor::zeros(Shape{B, V}));
+  PM_CHECK(roles.empty() || roles.size() == P, "ComMDM: expected roles for all ", P, " persons, got ", roles.size());
+  for (const auto& r : roles) {
+    PM_CHECK(static_cast<int64_t>(r.size()) == B, "ComMDM: expected a role per row (", B, "), got ", r.size());
+    for (int64_t v : r) PM_CHECK(v == 0 || v == 1, "ComMDM: a role is 0 (the canon frame's owner) or 1, got ", v);
+  }
 
   const Tensor emb = condition(t, text, uncond, B);  // one token for every person
   std::vector<Tensor> mid(P), canon(P);
@@ -147,7 +175,12 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
     const size_t pp = static_cast<size_t>(p);
     const Tensor other = mean_of_others(mid, pp);
     Tensor x = com_config.in_both() ? multi_person->aggregation->forward(concat({mid[pp], other}, 2)) : other;
-    const Tensor c = multi_person->canon_agg->forward(concat({canon[pp], mean_of_others(canon, pp)}, 1));
+    Tensor c = multi_person->canon_agg->forward(concat({canon[pp], mean_of_others(canon, pp)}, 1));
+    if (multi_person->role_emb != nullptr) {
+      const std::vector<int64_t> role = roles.empty() ? std::vector<int64_t>(static_cast<size_t>(B), p == 0 ? 0 : 1) : roles[pp];
+      c = add(c, multi_person->role_emb->forward(IndexTensor(Shape{B}, role)));
+    }
+    if (bag.defined()) c = add(c, bag);
     const Tensor y = multi_person->model->forward(concat({reshape(c, {B, 1, D}), x}, 1));  // (B, T+2, D)
     const Tensor canon_pred = multi_person->canon_out->forward(reshape(narrow(y, 1, 0, 1), {B, D}));  // (B, 4)
     Tensor h = mid[pp];
@@ -161,6 +194,35 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
     out.push_back(concat({canon_frame, output(h)}, 1));  // (B, 1+T, F)
   }
   return out;
+}
+
+std::vector<std::string> caption_words(const std::string& text) {
+  std::vector<std::string> out;
+  std::string cur;
+  for (const char ch : text) {
+    const unsigned char u = static_cast<unsigned char>(ch);
+    if (std::isalnum(u)) cur += static_cast<char>(std::tolower(u));
+    else if (!cur.empty()) out.push_back(cur), cur.clear();
+  }
+  if (!cur.empty()) out.push_back(cur);
+  return out;
+}
+
+Tensor ComMdm::bag_of_words(const std::vector<std::string>& texts) const {
+  const auto& vocab = com_config.block_words;
+  if (vocab.empty()) return Tensor();
+  std::map<std::string, int64_t> index;
+  for (size_t k = 0; k < vocab.size(); ++k) index.emplace(vocab[k], static_cast<int64_t>(k));
+  const int64_t B = static_cast<int64_t>(texts.size()), V = static_cast<int64_t>(vocab.size());
+  Tensor bag = Tensor::zeros(Shape{B, V});
+  for (int64_t b = 0; b < B; ++b) {
+    const std::vector<std::string> w = caption_words(texts[static_cast<size_t>(b)]);
+    for (const auto& word : w) {
+      const auto it = index.find(word);
+      if (it != index.end()) bag.data()[b * V + it->second] += 1.0f / static_cast<float>(w.size());
+    }
+  }
+  return bag;
 }
 
 namespace {

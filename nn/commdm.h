@@ -50,6 +50,19 @@ struct ComMdmConfig {
   // and each person, not told whether it is person 0 or 1, predicts the same pose as the other.
   // A gain of 10 gives the canon the motion features' scale.
   float canon_gain = 1.0f;
+  // person_roles (ours; false = the original): a learned role token, multi_person.role_emb (2, D),
+  // added to the canon token c, saying whether the person is the canon frame's owner (role 0:
+  // person 0, whose axes the corpus's canon frame is) or another (role 1). Without it the block is
+  // symmetric in the persons, and with the corpus's mirror-image canons (person 0 +R, +t; person 1
+  // the opposite) both persons regress to the same canon.
+  bool person_roles = false;
+  // block_words (ours; empty = the original): a vocabulary for the block's own bag of words,
+  // multi_person.words (Linear |V| -> D), added to the canon token: the fraction of each
+  // vocabulary word among a caption's words. The frozen prior's text encoder knows only the words
+  // of the corpus it was trained on (the built-in one's: single-person captions), so without this
+  // the block cannot tell "shake hands" from "hug". `train commdm --block-words` takes the
+  // two-person train captions' words.
+  std::vector<std::string> block_words;
   bool in_both() const { return func.rfind("in_both", 0) == 0; }
   std::string out() const { return func.substr(func.find("_out_") + 5); }  // cur, cond or direct
 
@@ -72,7 +85,12 @@ class MultiPersonBlock : public Module {
   Linear* canon_agg;              // 8 -> D
   Linear* canon_out;              // D -> 4
   TransformerEncoder* model;
+  Embedding* role_emb = nullptr;  // person_roles only: (2, D)
+  Linear* words = nullptr;        // block_words only: |V| -> D
 };
+
+// The words of a caption for block_words: lower-case runs of letters and digits.
+std::vector<std::string> caption_words(const std::string& text);
 
 class ComMdm : public Mdm {
  public:
@@ -83,9 +101,17 @@ class ComMdm : public Mdm {
   // x_t: P >= 2 tensors (B, 1+T, F), frame 0 the canon frame; one t, text and uncond for all
   // persons (the same condition token). Returns each person's x0 (B, 1+T, F), frame 0 the canon
   // prediction zero-padded. `which` selects the persons whose output is computed (all if empty);
-  // every person's activations are still read.
+  // every person's activations are still read. With person_roles, `roles` gives each person's role
+  // per row (0: the canon frame's owner, 1: another); empty means person 0 has role 0 and every
+  // other person role 1.
   std::vector<Tensor> forward_persons(const std::vector<Tensor>& x_t, const IndexTensor& t, const Tensor& text,
-                                      const std::vector<uint8_t>& uncond = {}, const std::vector<int>& which = {}) const;
+                                      const std::vector<uint8_t>& uncond = {}, const std::vector<int>& which = {},
+                                      const std::vector<std::vector<int64_t>>& roles = {},
+                                      const Tensor& words = Tensor()) const;
+  // With block_words: each text's bag of words (B, |V|), the fraction of its words that are each
+  // vocabulary word (0 for words outside it); undefined without. forward_persons takes it as
+  // `words` (zeros when not given).
+  Tensor bag_of_words(const std::vector<std::string>& texts) const;
 
   // Train mode for the block; the frozen prior stays in eval mode unless prior_dropout.
   void train(bool on = true) override;

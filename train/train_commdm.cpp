@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <future>
+#include <set>
 #include <sstream>
 #include <tuple>
 
@@ -100,13 +101,24 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
         {"com_heads", opt.block.heads, have.heads},
         {"com_ff_size", opt.block.ff_size, have.ff_size},
         {"prior_dropout", opt.block.prior_dropout, have.prior_dropout},
-        {"canon_gain", opt.block.canon_gain, have.canon_gain}};
+        {"canon_gain", opt.block.canon_gain, have.canon_gain},
+        {"person_roles", opt.block.person_roles, have.person_roles}};
     for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
     if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;
   } else {
     PM_CHECK(!opt.prior.empty(), "train commdm: a fresh run needs --prior (a single-person checkpoint)");
+    nn::ComMdmConfig block = opt.block;
+    if (opt.block_words) {
+      PM_CHECK(opt.mode == "text", "train commdm: --block-words needs text mode (prefix mode has no captions)");
+      std::set<std::string> words;
+      const data::TwoPersonDataset captions(opt.data, split_list(opt.splits), dopt);
+      for (int64_t s = 0; s < captions.num_sequences(); ++s)  // --max-train applies (dopt)
+        for (const auto& c : captions.captions(s))
+          for (auto& w : nn::caption_words(c)) words.insert(w);
+      block.block_words.assign(words.begin(), words.end());
+    }
     Generator init(opt.seed ^ 0xC0FFEE1234567ull);
-    model = nn::commdm_from_prior(opt.prior, opt.block, init);
+    model = nn::commdm_from_prior(opt.prior, block, init);
     if (opt.mode == "prefix") model->config.cond_mask_prob = 1.0f;  // fully unconditional (§5.5)
     model->com_config.prior = model->config;
     settings["prior"] = opt.prior;
@@ -194,7 +206,16 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     }
     if (opt.mode == "prefix") uncond.assign(static_cast<size_t>(B), 1);
     const IndexTensor tt(Shape{B}, b.t);
-    const Tensor x0_hat = model->forward_persons({x_t, other_t}, tt, text, uncond, {0})[0];
+    std::vector<std::vector<int64_t>> roles;  // person_roles: the current person's file decides (p0 owns the canon frame)
+    if (model->com_config.person_roles) {
+      roles.assign(2, std::vector<int64_t>(static_cast<size_t>(B)));
+      for (int64_t r = 0; r < B; ++r) {
+        const int64_t cur = d.person_ids[static_cast<size_t>(r)] == 0 ? 0 : 1;
+        roles[0][static_cast<size_t>(r)] = cur, roles[1][static_cast<size_t>(r)] = 1 - cur;
+      }
+    }
+    const Tensor words = has_text ? model->bag_of_words(d.texts) : Tensor();
+    const Tensor x0_hat = model->forward_persons({x_t, other_t}, tt, text, uncond, {0}, roles, words)[0];
     Tensor loss = masked_l2(x0_hat, d.motion, d.mask);
     loss.backward();
     adam.step();

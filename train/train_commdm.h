@@ -37,6 +37,8 @@ struct ComMdmTrainOptions {
   // "fp32" (exact) or "bf16" (their products on AVX512-BF16, master weights and AdamW fp32).
   std::string precision = "fp32";
   int64_t max_train = 0;   // use only the first N sequences (0: all)
+  // Fresh text-mode runs: block_words from the training captions' words (nn::ComMdmConfig).
+  bool block_words = false;
   int64_t prefix = 20;     // prefix mode: known frames after the canon frame
   int64_t batch = 64;
   int64_t steps = 1000;

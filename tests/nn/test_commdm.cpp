@@ -217,6 +217,83 @@ TEST(ComMdm, ThreePersonsReadTheMeanOfTheOthers) {
   EXPECT_NE(three[0].to_vector(), ab[0].to_vector());
 }
 
+TEST(ComMdm, PersonRolesBreakThePairsSymmetry) {
+  // Without roles the block is symmetric (above: swapping the pair swaps the outputs), so persons
+  // whose canons are mirror images regress to one canon. With person_roles a learned token says
+  // which person owns the canon frame: the role, not the position in the call, is what counts.
+  nn::ComMdmConfig c = tiny(2);
+  Generator init(9);
+  const nn::ComMdm plain(c, init);
+  c.person_roles = true;
+  Generator init2(9);
+  nn::ComMdm m(c, init2);
+  m.eval();
+  // The role table is an extra block parameter, initialised after the others (which are as without it).
+  ASSERT_NE(m.multi_person->role_emb, nullptr);
+  EXPECT_EQ(m.multi_person->role_emb->weight.shape(), (Shape{2, 16}));
+  EXPECT_EQ(m.num_parameters(true), plain.num_parameters(true) + 2 * 16);
+  EXPECT_EQ(m.multi_person->canon_out->weight.to_vector(), plain.multi_person->canon_out->weight.to_vector());
+  EXPECT_FALSE(plain.com_config.to_json().contains("person_roles"));  // the original's config, unchanged
+  EXPECT_TRUE(nn::ComMdmConfig::from_json(m.com_config.to_json()).person_roles);
+  Pair in = pair(2, 5, 30);
+  const std::vector<Tensor> ab = m.forward_persons({in.a, in.b}, in.t, in.text);
+  const std::vector<Tensor> ba = m.forward_persons({in.b, in.a}, in.t, in.text);
+  EXPECT_NE(ab[0].to_vector(), ba[1].to_vector());  // a as person 0 is not a as person 1
+  // The same roles given explicitly, swapped with the persons, give the same outputs back.
+  const std::vector<Tensor> ba_roles = m.forward_persons({in.b, in.a}, in.t, in.text, {}, {}, {{1, 1}, {0, 0}});
+  EXPECT_EQ(ab[0].to_vector(), ba_roles[1].to_vector());
+  EXPECT_EQ(ab[1].to_vector(), ba_roles[0].to_vector());
+  // Per row: row 0 with default roles, row 1 swapped.
+  const std::vector<Tensor> mixed = m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {{0, 1}, {1, 0}});
+  EXPECT_EQ(mixed[0].narrow(0, 0, 1).to_vector(), ab[0].narrow(0, 0, 1).to_vector());
+  EXPECT_NE(mixed[0].narrow(0, 1, 1).to_vector(), ab[0].narrow(0, 1, 1).to_vector());
+  testing::expect_error([&] { m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {{0, 2}, {1, 0}}); },
+                        {"a role is 0", "got 2"});
+  testing::expect_error([&] { m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {{0}, {1}}); },
+                        {"a role per row (2)", "got 1"});
+  // The role table trains with the block (and gets a gradient through the canon token).
+  m.train();
+  Generator gen(6);
+  m.set_generator(&gen);
+  Tensor loss = mse_loss(m.forward_persons({in.a, in.b}, in.t, in.text, {}, {0})[0], in.a);
+  loss.backward();
+  const std::vector<float> g = m.multi_person->role_emb->weight.grad().to_vector();
+  EXPECT_NE(g, std::vector<float>(g.size(), 0.0f));
+}
+
+TEST(ComMdm, BlockWordsAreABagOfTheCaptionsWords) {
+  EXPECT_EQ(nn::caption_words("Two people SHAKE hands, then hug!"),
+            (std::vector<std::string>{"two", "people", "shake", "hands", "then", "hug"}));
+  nn::ComMdmConfig c = tiny(2);
+  c.block_words = {"hands", "hug", "shake"};
+  Generator init(9);
+  nn::ComMdm m(c, init);
+  m.eval();
+  ASSERT_NE(m.multi_person->words, nullptr);
+  EXPECT_EQ(m.multi_person->words->weight.shape(), (Shape{16, 3}));
+  EXPECT_EQ(nn::ComMdmConfig::from_json(m.com_config.to_json()).block_words, c.block_words);
+  // Fractions of each caption's words; words outside the vocabulary count only in the denominator.
+  const Tensor bag = m.bag_of_words({"they shake hands", "HUG", "nothing known here"});
+  EXPECT_EQ(bag.shape(), (Shape{3, 3}));
+  const std::vector<float> want = {1.0f / 3, 0, 1.0f / 3, 0, 1, 0, 0, 0, 0};
+  for (size_t k = 0; k < want.size(); ++k) EXPECT_FLOAT_EQ(bag.to_vector()[k], want[k]) << k;
+  // The words change the output; no words given is the bag of zeros.
+  Pair in = pair(3, 5, 30);
+  const std::vector<Tensor> with = m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {}, bag);
+  const std::vector<Tensor> none = m.forward_persons({in.a, in.b}, in.t, in.text);
+  const std::vector<Tensor> zeros = m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {}, Tensor::zeros(Shape{3, 3}));
+  EXPECT_NE(with[0].narrow(0, 0, 1).to_vector(), none[0].narrow(0, 0, 1).to_vector());
+  EXPECT_EQ(none[0].to_vector(), zeros[0].to_vector());
+  EXPECT_EQ(with[0].narrow(0, 2, 1).to_vector(), none[0].narrow(0, 2, 1).to_vector());  // nothing known: as none
+  testing::expect_error([&] { m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {}, Tensor::zeros(Shape{3, 4})); },
+                        {"bag of words of shape [3, 3]", "[3, 4]"});
+  // Without block_words there is no bag.
+  EXPECT_FALSE(nn::ComMdm(tiny(2), init).bag_of_words({"shake"}).defined());
+  nlohmann::json j = m.com_config.to_json();
+  j["block_words"] = "hands";
+  testing::expect_error([&] { nn::ComMdmConfig::from_json(j); }, {"block_words must be an array"});
+}
+
 TEST(ComMdm, BadConfigsAndInputsFailClearly) {
   auto from = [](nlohmann::json j) { return nn::ComMdmConfig::from_json(j); };
   nlohmann::json j = tiny().to_json();
