@@ -43,7 +43,7 @@ std::vector<double> facing_angles(const float* rows, int64_t T, double start = 0
 // do not: inverse_kinematics_np measures every bone from a fixed rest direction in world axes
 // (shortest arcs), and each chain's first bone from the facing quaternion. A clip that has turned
 // since its first frame carries the turn in nearly every joint's 6D rotation (a turn in place of
-// the procedural corpus ends 2-3 std from where it started, its positions within 0.1).
+// the procedural corpus ends 2-3 std from where it started in most joints, its positions 0.1).
 // shift_heading rewrites the 126 rotation features of n rows (263 each, un-normalised) in place as
 // joints_to_features gives them for the same bone directions in a world turned about +Y so that
 // frame t's facing half-angle theta[t] becomes theta[t] − delta (the bones' world directions are
