@@ -47,7 +47,7 @@ void denoise_file(const std::string& checkpoint, const std::string& in, const st
   const int64_t steps = c.extra.value("diffusion_steps", int64_t{1000});
   for (int64_t v : t.values)
     PM_CHECK(v >= 0 && v < steps, in, ": timestep ", v, " is outside [0, ", steps, ")");
-  Tensor text;
+  Tensor text, words;
   if (c.cond_mode == "text") {
     if (!f.exists("/text_embedding") && f.has_attr("/", "texts")) {
       const auto texts = f.get_attr<std::vector<std::string>>("/", "texts");
@@ -55,6 +55,7 @@ void denoise_file(const std::string& checkpoint, const std::string& in, const st
                texts.size());
       NoGradGuard no_grad;
       text = model->encode_text(texts);
+      if (com) words = commdm->bag_of_words(texts);  // a block with block_words reads the words too
     } else {
       PM_CHECK(f.exists("/text_embedding"), in, ": a text model needs text_embedding [", B, ", ", c.clip_dim,
                "] or a `texts` attribute");
@@ -74,7 +75,8 @@ void denoise_file(const std::string& checkpoint, const std::string& in, const st
   Tensor x0;
   {
     NoGradGuard no_grad;
-    x0 = com ? commdm->forward_persons({x_t, other}, t, text, uncond, {0})[0] : model->forward(x_t, t, text, uncond);
+    x0 = com ? commdm->forward_persons({x_t, other}, t, text, uncond, {0}, {}, words)[0]
+             : model->forward(x_t, t, text, uncond);
   }
   // Written beside the target and renamed, so a failure never leaves a half-written OUT.h5.
   const std::string tmp = out + ".tmp";

@@ -137,13 +137,15 @@ void blend_handshakes_anchored(Tensor& x, const Tensor& x0_hat, double signal, c
   Tensor est = x0_hat.clone();
   for (size_t i = 1; i < len.size(); ++i) {
     const int64_t prev = static_cast<int64_t>(i) - 1, cur = static_cast<int64_t>(i), L = len[i - 1];
-    // Interval i−1's heading at the handshake's first frame is interval i's zero.
-    const std::vector<double> theta = row_facing(est, prev, 0, L, mean, std);
-    const double turn = theta[static_cast<size_t>(L - h)];
+    // Interval i−1's heading at the handshake's first frame is interval i's zero. Its suffix's
+    // rotations were made for the step's own estimate's headings (before handshake i−1 blended
+    // its prefix); the blend goes back for the headings its blended prefix leads to.
+    const std::vector<double> theta = row_facing(x0_hat, prev, 0, L, mean, std);
+    const double turn = row_facing(est, prev, 0, L - h + 1, mean, std).back();
     float* p0 = frames(est, prev, L - h);
     float* c0 = frames(est, cur, 0);
     std::vector<float> p_cur(p0, p0 + h * F);  // interval i−1's clean suffix in interval i's frame
-    turn_rows(p_cur.data(), h, theta.data() + (L - h), turn, mean, std);
+    turn_rows(p_cur.data(), h, theta.data() + (L - h), theta[static_cast<size_t>(L - h)], mean, std);
     std::vector<float> tau0(static_cast<size_t>(h * F));  // the clean blend, in interval i's frame
     for (int64_t j = 0; j < h; ++j) {
       const float a = static_cast<float>(j) / static_cast<float>(h);
@@ -267,7 +269,8 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
       const int64_t L = len[static_cast<size_t>(i)];
       std::vector<double> enc = row_facing(x, i, 0, L, mean, std);
       const std::vector<double> own = row_facing(first_denoiser.last(), i, 0, L, mean, std);
-      std::copy(own.begin() + h, own.begin() + (L - h), enc.begin() + h);
+      // ... and the last interval's suffix too, which no later blend rewrote
+      std::copy(own.begin() + h, own.begin() + (i + 1 < K ? L - h : L), enc.begin() + h);
       reconcile_heading(x, i, L, enc, mean, std);
     }
   if (opt.first_take_rows) *opt.first_take_rows = x.clone();
@@ -324,9 +327,11 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
         // follow mid_i's; the handshake (kept) and the right blend's follow the first take's
         // handshake. Row i+1 counts from the handshake's start.
         const std::vector<double>& xi = x_theta[static_cast<size_t>(i)];
-        const std::vector<double> left = row_facing(y, i, 0, mi, mean, std, xi[static_cast<size_t>(h)]);
-        const std::vector<double> right = row_facing(y, i, mi, h + b, mean, std, xi[static_cast<size_t>(h + mi)]);
-        std::copy(left.end() - b, left.end(), enc[static_cast<size_t>(i)].begin() + (h + mi - b));
+        // (With the paper's mask the handshake is re-generated too, and follows the left blend.)
+        const std::vector<double> left = row_facing(y, i, 0, mi + 1, mean, std, xi[static_cast<size_t>(h)]);
+        const double hs = opt.mask == SoftMask::kCode ? xi[static_cast<size_t>(h + mi)] : left.back();
+        const std::vector<double> right = row_facing(y, i, mi, h + b, mean, std, hs);
+        std::copy(left.end() - 1 - b, left.end() - 1, enc[static_cast<size_t>(i)].begin() + (h + mi - b));
         std::copy(right.begin(), right.begin() + h, enc[static_cast<size_t>(i)].begin() + (h + mi));
         turn_rows(frames(rebuilt, i + 1, 0), h + b, right.data(), right[0], mean, std);
         for (int64_t k = 0; k < h + b; ++k) enc[static_cast<size_t>(i + 1)][static_cast<size_t>(k)] = right[static_cast<size_t>(k)] - right[0];

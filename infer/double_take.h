@@ -29,7 +29,7 @@
 //     re-generated blends), the later frames' rotations are turned to match;
 //   - the stitched features are turned into interval 0's frame, as joints_to_features gives them
 //     for the whole motion.
-// Only the 126 rotation features are turned; joints come from the positions. It removes the fast
+// Only the 126 rotation features are turned; joints come from the positions. It breaks up the fast
 // mode above but, on `eval doubletake`, not the accuracy gap (README), so it is not the default.
 //
 // Chunking: `max_rows` bounds the rows of one network forward (default 32; the built-in prior then

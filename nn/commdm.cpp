@@ -154,8 +154,10 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
   const int64_t V = static_cast<int64_t>(com_config.block_words.size());
   PM_CHECK(!words.defined() || (V > 0 && words.shape() == (Shape{B, V})), "ComMDM: expected a bag of words of shape [",
            B, ", ", V, "] (block_words), got ", words.shape());
+  Tensor keep;  // the rows whose text the condition kept: the bag of words is dropped with it
+  const Tensor emb = condition(t, text, uncond, B, &keep);  // one token for every person
   const Tensor bag = multi_person->words == nullptr ? Tensor()
-                     : words.defined()              ? multi_person->words->forward(words)
+                     : words.defined()              ? multi_person->words->forward(mask_mul(words, keep))
                                                     : multi_person->words->forward(Tensor::zeros(Shape{B, V}));
   PM_CHECK(roles.empty() || roles.size() == P, "ComMDM: expected roles for all ", P, " persons, got ", roles.size());
   for (const auto& r : roles) {
@@ -163,7 +165,6 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
     for (int64_t v : r) PM_CHECK(v == 0 || v == 1, "ComMDM: a role is 0 (the canon frame's owner) or 1, got ", v);
   }
 
-  const Tensor emb = condition(t, text, uncond, B);  // one token for every person
   std::vector<Tensor> mid(P), canon(P);
   for (size_t p = 0; p < P; ++p) {
     canon[p] = reshape(narrow(narrow(x_t[p], 1, 0, 1), 2, 0, kCanon), {B, kCanon});

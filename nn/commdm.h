@@ -58,7 +58,7 @@ struct ComMdmConfig {
   bool person_roles = false;
   // block_words (ours; empty = the original): a vocabulary for the block's own bag of words,
   // multi_person.words (Linear |V| -> D), added to the canon token: the fraction of each
-  // vocabulary word among a caption's words. The frozen prior's text encoder knows only the words
+  // vocabulary word among a caption's words, dropped wherever the condition drops the text. The frozen prior's text encoder knows only the words
   // of the corpus it was trained on (the built-in one's: single-person captions), so without this
   // the block cannot tell "shake hands" from "hug". `train commdm --block-words` takes the
   // two-person train captions' words.

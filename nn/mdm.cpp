@@ -141,9 +141,11 @@ void attach_clip(Mdm& m, const std::string& clip_path) {
   m.attach_clip(std::move(clip));
 }
 
-Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B) const {
+Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B,
+                      Tensor* keep_out) const {
   PM_CHECK(t.shape == Shape{B}, "MDM: expected timesteps of shape [", B, "], got ", t.shape);
   Tensor emb = embed_timestep->forward(t);  // (B, D)
+  if (keep_out) *keep_out = Tensor::zeros(Shape{B, 1});
   if (!embed_text) return emb;
   PM_CHECK(text.defined() && text.shape() == (Shape{B, config.clip_dim}), "MDM: expected a text embedding of shape [",
            B, ", ", config.clip_dim, "], got ", text.defined() ? text.shape().str() : "none");
@@ -155,6 +157,7 @@ Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vecto
   if (training() && config.cond_mask_prob > 0.0f) generator().bernoulli(keep.data(), B, 1.0f - config.cond_mask_prob);
   for (int64_t b = 0; b < static_cast<int64_t>(uncond.size()); ++b)
     if (uncond[b]) keep.data()[b] = 0.0f;
+  if (keep_out) *keep_out = keep.clone();
   return add(emb, embed_text->forward(mask_mul(text, keep)));
 }
 

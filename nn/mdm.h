@@ -57,7 +57,9 @@ class Mdm : public Module {
 
   // The forward's stages, for models that act between them (ComMDM):
   // the condition token emb (B, D): timestep embedding plus the masked text embedding;
-  Tensor condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B) const;
+  // keep_out, when given, receives (B, 1): 1 where a row kept its text, 0 where it was dropped.
+  Tensor condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B,
+                   Tensor* keep_out = nullptr) const;
   // [emb; input_process(x_t)] with the positional encoding, (B, T+1, D);
   Tensor embed_sequence(const Tensor& x_t, const Tensor& emb) const;
   // encoder layers [begin, end) of all `layers` (split or not);

@@ -102,7 +102,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
         {"com_ff_size", opt.block.ff_size, have.ff_size},
         {"prior_dropout", opt.block.prior_dropout, have.prior_dropout},
         {"canon_gain", opt.block.canon_gain, have.canon_gain},
-        {"person_roles", opt.block.person_roles, have.person_roles}};
+        {"person_roles", opt.block.person_roles, have.person_roles},
+        {"block_words", opt.block_words, !have.block_words.empty()}};
     for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
     if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;
   } else {

@@ -285,6 +285,12 @@ TEST(ComMdm, BlockWordsAreABagOfTheCaptionsWords) {
   EXPECT_NE(with[0].narrow(0, 0, 1).to_vector(), none[0].narrow(0, 0, 1).to_vector());
   EXPECT_EQ(none[0].to_vector(), zeros[0].to_vector());
   EXPECT_EQ(with[0].narrow(0, 2, 1).to_vector(), none[0].narrow(0, 2, 1).to_vector());  // nothing known: as none
+  // An unconditional row drops its words with its text.
+  const std::vector<uint8_t> uncond = {1, 0, 0};
+  const std::vector<Tensor> dropped = m.forward_persons({in.a, in.b}, in.t, in.text, uncond, {}, {}, bag);
+  const std::vector<Tensor> dropped_none = m.forward_persons({in.a, in.b}, in.t, in.text, uncond);
+  EXPECT_EQ(dropped[0].narrow(0, 0, 1).to_vector(), dropped_none[0].narrow(0, 0, 1).to_vector());
+  EXPECT_NE(dropped[0].narrow(0, 1, 1).to_vector(), dropped_none[0].narrow(0, 1, 1).to_vector());
   testing::expect_error([&] { m.forward_persons({in.a, in.b}, in.t, in.text, {}, {}, {}, Tensor::zeros(Shape{3, 4})); },
                         {"bag of words of shape [3, 3]", "[3, 4]"});
   // Without block_words there is no bag.
