@@ -147,26 +147,24 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
         data::write_motion_file(opt.dump + "/" + m.name + "_" + std::to_string(s) + ".h5", mf);
       // Interval k's own frames: its segment without the handshakes.
       const int64_t T = mf.num_frames();
+      // With anchors the stitched rotations are in interval 0's frame: the whole motion's headings.
+      const bool turn = d.anchor_heading && F == data::kFeatures;
+      const std::vector<double> theta = turn ? data::facing_angles(mf.features.data(), T) : std::vector<double>();
       for (int64_t k = 0; k < opt.intervals; ++k) {
         const int64_t row = s * opt.intervals + k;
-        int64_t n = 0;
+        int64_t n = 0, first = 0;
         for (int64_t f = 0; f < T; ++f)
           if (mf.segment[static_cast<size_t>(f)] == k && mf.frame_kind[static_cast<size_t>(f)] != data::kFrameHandshake) {
             PM_CHECK(n < max_len, "eval doubletake: interval longer than its clamped length");
+            if (n == 0) first = f;
             std::memcpy(feats.data() + (row * max_len + n) * F, mf.features.data() + f * F, static_cast<size_t>(F) * sizeof(float));
             ++n;
           }
         lengths[static_cast<size_t>(row)] = n;
-        // Scored as a clip of its own: with anchors the stitched rotations are in interval 0's
-        // frame, so turn them to face the way the window's first frame does.
-        if (d.anchor_heading && F == data::kFeatures && n > 0) {
-          int64_t first = 0;
-          while (mf.segment[static_cast<size_t>(first)] != k || mf.frame_kind[static_cast<size_t>(first)] == data::kFrameHandshake) ++first;
-          float* w = feats.data() + row * max_len * F;
-          const double zero = data::facing_angles(mf.features.data(), first + 1).back();
-          const std::vector<double> theta = data::facing_angles(w, n, zero);
-          data::shift_heading(w, n, theta.data(), zero);
-        }
+        // Scored as a clip of its own: turned to face the way the window's first frame does (its
+        // frames are contiguous, so their headings are theta's).
+        if (turn && n > 0)
+          data::shift_heading(feats.data() + row * max_len * F, n, theta.data() + first, theta[static_cast<size_t>(first)]);
       }
       // Transition k (between intervals k and k+1): the handshake ends where segment k + 1 begins.
       for (int64_t f = 1; f < T; ++f)
