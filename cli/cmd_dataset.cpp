@@ -29,6 +29,11 @@ void add_dataset(CLI::App& app) {
                     "(walk, jog, run) in motion: the second starts at full speed where the first is still moving")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  synth->add_option("--between", o->between, "Also write this many clips of one action between the end of another "
+                    "and the start of a third, captioned as that action alone (DoubleTake's middle intervals), into "
+                    "the train split")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   synth->add_flag("--two-person", o->two_person, "Write two-person interaction sequences instead");
   synth->add_option("--train-pairs", o->train_pairs, "Two-person train sequences")->capture_default_str();
   synth->add_option("--val-pairs", o->val_pairs, "Two-person validation sequences")->capture_default_str();

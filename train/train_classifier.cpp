@@ -61,8 +61,8 @@ ClassifierResult train_classifier(const ClassifierTrainOptions& opt) {
   std::set<std::string> classes;
   for (const auto& [id, f] : fam) {
     PM_CHECK(f.find('+') == std::string::npos, "train classifier: ", fam_path, " lists clip ", id, " as '", f,
-             "', a two-action clip (dataset synth --sequential); the classifier learns one action per clip: train it "
-             "on a corpus written without --sequential");
+             "', a clip of several actions (dataset synth --sequential or --between); the classifier learns one action "
+             "per clip: train it on a corpus written without them");
     classes.insert(f);
   }
   data::HumanMLDataset train_ds(opt.data, "train"), val_ds(opt.data, "val");

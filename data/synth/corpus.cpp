@@ -31,6 +31,7 @@ constexpr uint64_t kCaptionKey = 0x6361707469306e73ull;
 constexpr uint64_t kSplitKey = 0x73706c6974733031ull;
 constexpr uint64_t kSequentialKey = 0x5365717565303031ull;
 constexpr uint64_t kTransitionKey = 0x5472616e73303031ull;
+constexpr uint64_t kBetweenKey = 0x4265747765656e31ull;
 constexpr int kTransitionExtra[2] = {5, 20};  // frames of the other action beyond the cross-fade
 constexpr int64_t kBatch = 64;
 
@@ -146,6 +147,20 @@ Tensor write_clip_files(const fs::path& root, const std::string& id, const Tenso
   return feats;
 }
 
+// Appends clips <prefix><id> (and their mirrors M<prefix><id>) to the train list and families, and
+// their labels.json entries (each line ending ",\n" but the last, which ends "\n") to `labels_out`.
+void list_train_clips(const std::string& prefix, const std::vector<std::string>& family, int copies,
+                      const std::vector<std::string>& labels, std::string& train_list, std::string& families,
+                      std::string& labels_out) {
+  for (size_t i = 0; i < family.size(); ++i)
+    for (int m = 0; m < copies; ++m) {
+      const std::string id = (m ? "M" : "") + prefix + clip_id(static_cast<int64_t>(i));
+      train_list += id + "\n";
+      families += id + " " + family[i] + "\n";
+    }
+  for (size_t k = 0; k < labels.size(); ++k) labels_out += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
+}
+
 // The sequential clips' files; their ids are appended to the train list and families, their
 // labels.json entries (each line ending ",\n" but the last, which ends "\n") to `labels_out`.
 void write_sequential(const SynthOptions& opt, std::string& train_list, std::string& families, std::string& labels_out) {
@@ -187,13 +202,38 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
                                ", \"second\": " + label_json(b, "train", frames - clip.switch_frame, "") + "}";
     }
   });
-  for (int64_t i = 0; i < n; ++i)
+  list_train_clips("S", family, copies, labels, train_list, families, labels_out);
+}
+
+// The between clips' files (ids B000000..., mirrors MB000000...), listed and labelled as
+// write_sequential's: each captioned as its middle action alone.
+void write_between(const SynthOptions& opt, std::string& train_list, std::string& families, std::string& labels_out) {
+  const fs::path root(opt.out);
+  const int64_t n = opt.between;
+  const int copies = opt.mirrors ? 2 : 1;
+  std::vector<std::string> labels(n * copies), family(n);
+  batched(n, {}, [&](int64_t i) {
+    const BetweenClip clip = generate_between_clip(opt.seed, i);
+    family[i] = clip.before.family + "+" + clip.action.family + "+" + clip.after.family;
+    Rng cap_rng(opt.seed ^ kCaptionKey ^ kBetweenKey, static_cast<uint64_t>(i));
+    const std::vector<std::string> caps = make_captions(clip.action, cap_rng, 3);
+    const int64_t frames = clip.joints.size(0);
+    const std::string base = "B" + clip_id(i);
     for (int m = 0; m < copies; ++m) {
-      const std::string id = (m ? "MS" : "S") + clip_id(i);
-      train_list += id + "\n";
-      families += id + " " + family[i] + "\n";
+      const std::string id = (m ? "M" : "") + base;
+      write_clip_files(root, id, clip.joints, caps, m != 0);
+      const MotionLabel& a = clip.action;
+      labels[i * copies + m] = json_string(id) + ": {\"family\": " + json_string(family[i]) +
+                               ", \"split\": \"train\", \"frames\": " + std::to_string(frames) +
+                               ", \"mirror_of\": " + (m ? json_string(base) : "null") +
+                               ", \"action_start\": " + std::to_string(clip.action_start) +
+                               ", \"action_end\": " + std::to_string(clip.action_end) +
+                               ", \"before\": " + json_string(m ? mirror_label(clip.before).family : clip.before.family) +
+                               ", \"action\": " + label_json(m ? mirror_label(a) : a, "train", clip.action_end - clip.action_start, "") +
+                               ", \"after\": " + json_string(m ? mirror_label(clip.after).family : clip.after.family) + "}";
     }
-  for (size_t k = 0; k < labels.size(); ++k) labels_out += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
+  });
+  list_train_clips("B", family, copies, labels, train_list, families, labels_out);
 }
 
 void write_single(const SynthOptions& opt, const ProgressFn& progress) {
@@ -239,6 +279,12 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
   }
   std::string seq_labels;
   if (opt.sequential > 0) write_sequential(opt, lists[0], fam, seq_labels);
+  if (opt.between > 0) {
+    std::string between_labels;
+    write_between(opt, lists[0], fam, between_labels);
+    if (!seq_labels.empty()) seq_labels.insert(seq_labels.size() - 1, ",");  // it ends "}\n"
+    seq_labels += between_labels;
+  }
   write_text(root / "train.txt", lists[0]);
   write_text(root / "val.txt", lists[1]);
   write_text(root / "test.txt", lists[2]);
@@ -339,7 +385,7 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   PM_CHECK(opt.threads >= 0, "synth: threads must be >= 0, got ", opt.threads);
   ThreadScope threads(opt.threads);
   if (opt.two_person) {
-    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0, "synth: --sequential and --moving-joins add single-person clips; they do not combine "
+    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0 && opt.between == 0, "synth: --sequential, --moving-joins and --between add single-person clips; they do not combine "
              "with --two-person");
     PM_CHECK(opt.train_pairs >= 1 && opt.val_pairs >= 0 && opt.test_pairs >= 0,
              "synth: expected train pairs >= 1 and val/test pairs >= 0, got ", opt.train_pairs, "/", opt.val_pairs, "/",
@@ -348,6 +394,7 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   } else {
     PM_CHECK(opt.clips >= 1, "synth: expected clips >= 1, got ", opt.clips);
     PM_CHECK(opt.sequential >= 0, "synth: expected sequential clips >= 0, got ", opt.sequential);
+    PM_CHECK(opt.between >= 0, "synth: expected between clips >= 0, got ", opt.between);
     PM_CHECK(opt.moving_joins >= 0 && opt.moving_joins <= opt.sequential, "synth: expected moving joins in [0, ",
              opt.sequential, "] (they are some of the --sequential clips), got ", opt.moving_joins);
     PM_CHECK(!opt.transitions || opt.sequential > 0, "synth: --transitions captions the two-action clips' actions; it "

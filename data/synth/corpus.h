@@ -40,6 +40,10 @@ struct SynthOptions {
   // Of the sequential clips, this many are locomotions joined in motion (generate_moving_join_clip),
   // ids after the others' (S<sequential − moving_joins>...); 0 keeps every clip as before.
   int64_t moving_joins = 0;
+  // Between clips (sequential.h: an action between the end of another and the start of a third,
+  // captioned as that action), added to the train split after the sequential clips, ids B000000...
+  // (mirrors MB000000...). Every other file but the lists and labels is the same with or without.
+  int64_t between = 0;
   bool two_person = false;
   int64_t train_pairs = 14, val_pairs = 4, test_pairs = 4;
   int threads = 0;           // 0: the current OpenMP setting

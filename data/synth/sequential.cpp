@@ -19,6 +19,10 @@ constexpr uint64_t kSecondKey = 0x7365717365636f6eull;
 constexpr uint64_t kMovingPickKey = 0x6d6f767069636b31ull;
 constexpr uint64_t kMovingFirstKey = 0x6d6f766669727331ull;
 constexpr uint64_t kMovingSecondKey = 0x6d6f767365636f6eull;
+constexpr uint64_t kBetweenPickKey = 0x6274777069636b31ull;
+constexpr uint64_t kBetweenBeforeKey = 0x6274776265663031ull;
+constexpr uint64_t kBetweenActionKey = 0x6274776163743031ull;
+constexpr uint64_t kBetweenAfterKey = 0x6274776166743031ull;
 constexpr float kMaxFeetGap = 0.1f;  // m, moving joins: a foot's distance between the two clips' poses
 constexpr int kAttempts = 256;  // clip draws per pair of families before the pair is drawn again
 
@@ -223,6 +227,53 @@ SequentialClip generate_moving_join_clip(uint64_t seed, int64_t index) {
       s.first = std::move(c1.label), s.second = std::move(c2.label);
       s.switch_frame = t1 - kSequentialBlend;
       return s;
+    }
+  }
+}
+
+const std::vector<std::string>& between_families() {
+  static const std::vector<std::string> f = [] {
+    std::vector<std::string> out;
+    for (const std::string& n : family_names())
+      if (n != "sit_down" && n != "stand_up") out.push_back(n);
+    return out;
+  }();
+  return f;
+}
+
+BetweenClip generate_between_clip(uint64_t seed, int64_t index) {
+  const auto& firsts = sequential_first_families();
+  const auto& middles = between_families();
+  const auto& seconds = sequential_second_families();
+  Rng pick(seed ^ kBetweenPickKey, static_cast<uint64_t>(index));
+  auto draw = [&](const std::vector<std::string>& f) -> const std::string& {
+    return f[static_cast<size_t>(pick.integer(0, static_cast<int>(f.size()) - 1))];
+  };
+  for (int round = 0;; ++round) {
+    PM_CHECK(round < 64, "synth: no action fits between two others in ", kMaxFrames, " frames for between clip ", index);
+    const std::string& a = draw(firsts);
+    const std::string& m = draw(middles);
+    const std::string& c = draw(seconds);
+    if (a == m || m == c) continue;
+    const int64_t e0 = pick.integer(kBetweenExtra[0], kBetweenExtra[1]), e1 = pick.integer(kBetweenExtra[0], kBetweenExtra[1]);
+    for (int k = 0; k < kAttempts; ++k) {
+      const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
+      SynthClip mid = generate_family_clip(m, seed ^ kBetweenActionKey, static_cast<int64_t>(stream));
+      const int64_t tm = mid.joints.size(0);
+      if (e0 + tm + e1 > kMaxFrames || !ends_at_rest(mid.joints)) continue;
+      SynthClip before = generate_family_clip(a, seed ^ kBetweenBeforeKey, static_cast<int64_t>(stream));
+      if (!ends_at_rest(before.joints)) continue;
+      SynthClip after = generate_family_clip(c, seed ^ kBetweenAfterKey, static_cast<int64_t>(stream));
+      const int64_t tb = before.joints.size(0), n0 = kSequentialBlend + e0, n1 = kSequentialBlend + e1;
+      if (tb < n0 || after.joints.size(0) < n1) continue;
+      const Tensor tail = before.joints.narrow(0, tb - n0, n0).clone();
+      const Tensor head = after.joints.narrow(0, 0, n1).clone();
+      BetweenClip out;
+      out.joints = join_actions(join_actions(tail, mid.joints, kSequentialBlend), head, kSequentialBlend);
+      out.before = std::move(before.label), out.action = std::move(mid.label), out.after = std::move(after.label);
+      out.action_start = e0;
+      out.action_end = e0 + tm - kSequentialBlend;
+      return out;
     }
   }
 }

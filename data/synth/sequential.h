@@ -63,4 +63,27 @@ Tensor join_actions(const Tensor& first, const Tensor& second, int64_t blend,
 const std::vector<std::string>& moving_join_families();
 SequentialClip generate_moving_join_clip(uint64_t seed, int64_t index);
 
+// An action between the ends of two others, captioned as that action alone: what a DoubleTake
+// middle interval is asked to be. Its first frames are the last of another action (which came to
+// rest) cross-faded into it, its last frames the start of a third one; the two-action clips and
+// their sub-clips show another action at one end only. BABEL's items (spec §4.6) also have one
+// transition each; these are ours.
+struct BetweenClip {
+  Tensor joints;  // (T, 22, 3), T <= 196, facing +Z at the origin on frame 0 once canonicalised
+  MotionLabel before, action, after;
+  int64_t action_start = 0;  // the first frame of the cross-fade into the action
+  int64_t action_end = 0;    // the first frame of the cross-fade out of it
+};
+// The middle actions: families that start standing and end at rest standing (neither sit_down
+// nor stand_up); a locomotion is redrawn until it stops, as a first action is.
+const std::vector<std::string>& between_families();
+// The frames of each neighbour beyond its cross-fade, drawn in [5, 20] for each side.
+constexpr int kBetweenExtra[2] = {5, 20};
+// Between clip `index`: the neighbour before from sequential_first_families(), the action from
+// between_families() (not the family of either neighbour), the one after from
+// sequential_second_families(); the last kSequentialBlend + e0 frames of the first, the whole
+// action, the first kSequentialBlend + e1 frames of the last, joined by join_actions. Streams are
+// disjoint from every other clip's.
+BetweenClip generate_between_clip(uint64_t seed, int64_t index);
+
 }  // namespace pm::data::synth

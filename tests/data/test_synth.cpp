@@ -701,6 +701,81 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
   fs::remove_all(seq);
 }
 
+TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
+  const auto& middles = between_families();
+  EXPECT_EQ(std::count(middles.begin(), middles.end(), "sit_down"), 0) << "ends seated";
+  EXPECT_EQ(std::count(middles.begin(), middles.end(), "stand_up"), 0) << "starts seated";
+  EXPECT_EQ(std::count(middles.begin(), middles.end(), "jog"), 1);
+  std::set<std::string> actions;
+  for (int64_t i = 0; i < 16; ++i) {
+    SCOPED_TRACE(i);
+    const BetweenClip c = generate_between_clip(4, i);
+    EXPECT_NE(c.before.family, c.action.family);
+    EXPECT_NE(c.after.family, c.action.family);
+    EXPECT_EQ(std::count(middles.begin(), middles.end(), c.action.family), 1);
+    actions.insert(c.action.family);
+    const int64_t T = c.joints.size(0);
+    EXPECT_LE(T, kMaxFrames);
+    // 5 to 20 frames of each neighbour beyond its cross-fade of kSequentialBlend frames.
+    EXPECT_GE(c.action_start, kBetweenExtra[0]);
+    EXPECT_LE(c.action_start, kBetweenExtra[1]);
+    EXPECT_GE(T - c.action_end - kSequentialBlend, kBetweenExtra[0]);
+    EXPECT_LE(T - c.action_end - kSequentialBlend, kBetweenExtra[1]);
+    EXPECT_GE(c.action_end - c.action_start, 40 - kSequentialBlend);
+    // Both the neighbour before and the action have come to rest before their cross-fades: the root
+    // moves at most kRestSpeed over the 5 frames before each (a jog would move 0.6 m).
+    for (int64_t s : {c.action_start, c.action_end}) {
+      const float* r0 = c.joints.data() + std::max<int64_t>(0, s - 6) * kJoints * 3;
+      const float* r1 = c.joints.data() + (s - 1) * kJoints * 3;
+      EXPECT_LT(std::hypot(r1[0] - r0[0], r1[2] - r0[2]), 5 * kRestSpeed / kFps + 1e-5) << s;
+    }
+    EXPECT_LT(max_bone_deviation(c.joints), 1e-3);
+    EXPECT_GE(min_foot_height(c.joints), -0.01);
+    EXPECT_LT(skating_ratio(c.joints), 0.05);
+    EXPECT_LT(max_acceleration(c.joints), 0.25);
+  }
+  EXPECT_GE(actions.size(), 8u) << "the actions vary";
+  const BetweenClip a = generate_between_clip(4, 3), b = generate_between_clip(4, 3);
+  EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
+
+  // In a corpus: train only, listed after the sequential clips, every other file kept.
+  const fs::path plain = temp_dir("between_plain"), with = temp_dir("between");
+  SynthOptions opt;
+  opt.seed = 21, opt.clips = 48, opt.sequential = 2, opt.out = plain.string();
+  synthesize_corpus(opt);
+  opt.between = 3, opt.out = with.string();
+  synthesize_corpus(opt);
+  expect_files_kept(plain, with);
+  const auto train = lines(with / "train.txt"), plain_train = lines(plain / "train.txt");
+  ASSERT_EQ(train.size(), plain_train.size() + 6);
+  EXPECT_TRUE(std::equal(plain_train.begin(), plain_train.end(), train.begin()));
+  EXPECT_EQ(train[plain_train.size()], "B000000");
+  EXPECT_EQ(train[plain_train.size() + 1], "MB000000");
+  const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
+  EXPECT_TRUE(labels.at("clips").contains("MS000001")) << "the sequential clips' labels are kept";
+  for (int64_t i = 0; i < 3; ++i) {
+    const std::string id = "B00000" + std::to_string(i);
+    const BetweenClip c = generate_between_clip(21, i);
+    const nlohmann::json& l = labels.at("clips").at(id);
+    EXPECT_EQ(l.at("family"), c.before.family + "+" + c.action.family + "+" + c.after.family);
+    EXPECT_EQ(l.at("action_start"), c.action_start);
+    EXPECT_EQ(l.at("action").at("family"), c.action.family);
+    EXPECT_EQ(labels.at("clips").at("M" + id).at("mirror_of"), id);
+    const Tensor feats = read_npy_tensor((with / "new_joint_vecs" / (id + ".npy")).string());
+    EXPECT_EQ(feats.shape(), (Shape{c.joints.size(0) - 1, kFeatures}));
+    const auto text = lines(with / "texts" / (id + ".txt"));
+    ASSERT_EQ(text.size(), 3u);
+    for (const std::string& t : text) {
+      EXPECT_EQ(t.find(" and then "), std::string::npos) << t;
+      EXPECT_NE(t.find("#0.0#0.0"), std::string::npos) << t << ": the whole clip";
+    }
+  }
+  opt.between = -1;
+  testing::expect_error([&] { synthesize_corpus(opt); }, {"between clips >= 0", "got -1"});
+  fs::remove_all(plain);
+  fs::remove_all(with);
+}
+
 TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
   const fs::path seq = temp_dir("seq_plain"), tr = temp_dir("seq_transitions");
   SynthOptions opt;
