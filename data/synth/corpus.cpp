@@ -32,7 +32,6 @@ constexpr uint64_t kSplitKey = 0x73706c6974733031ull;
 constexpr uint64_t kSequentialKey = 0x5365717565303031ull;
 constexpr uint64_t kTransitionKey = 0x5472616e73303031ull;
 constexpr uint64_t kBetweenKey = 0x4265747765656e31ull;
-constexpr int kTransitionExtra[2] = {5, 20};  // frames of the other action beyond the cross-fade
 constexpr int64_t kBatch = 64;
 
 std::string clip_id(int64_t i) {
@@ -147,23 +146,31 @@ Tensor write_clip_files(const fs::path& root, const std::string& id, const Tenso
   return feats;
 }
 
+// labels.json's entries, one per line, each ending ",\n" but the last, which ends "\n".
+std::string json_entries(const std::vector<std::string>& entries) {
+  std::string out;
+  for (size_t k = 0; k < entries.size(); ++k) out += entries[k] + (k + 1 < entries.size() ? ",\n" : "\n");
+  return out;
+}
+
 // Appends clips <prefix><id> (and their mirrors M<prefix><id>) to the train list and families, and
-// their labels.json entries (each line ending ",\n" but the last, which ends "\n") to `labels_out`.
+// their labels.json entries to `labels_out`.
 void list_train_clips(const std::string& prefix, const std::vector<std::string>& family, int copies,
                       const std::vector<std::string>& labels, std::string& train_list, std::string& families,
-                      std::string& labels_out) {
+                      std::vector<std::string>& labels_out) {
   for (size_t i = 0; i < family.size(); ++i)
     for (int m = 0; m < copies; ++m) {
       const std::string id = (m ? "M" : "") + prefix + clip_id(static_cast<int64_t>(i));
       train_list += id + "\n";
       families += id + " " + family[i] + "\n";
     }
-  for (size_t k = 0; k < labels.size(); ++k) labels_out += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
+  labels_out.insert(labels_out.end(), labels.begin(), labels.end());
 }
 
 // The sequential clips' files; their ids are appended to the train list and families, their
-// labels.json entries (each line ending ",\n" but the last, which ends "\n") to `labels_out`.
-void write_sequential(const SynthOptions& opt, std::string& train_list, std::string& families, std::string& labels_out) {
+// labels.json entries to `labels_out`.
+void write_sequential(const SynthOptions& opt, std::string& train_list, std::string& families,
+                      std::vector<std::string>& labels_out) {
   const fs::path root(opt.out);
   const int64_t n = opt.sequential;
   const int copies = opt.mirrors ? 2 : 1;
@@ -182,7 +189,7 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
       // under its own caption with the frames around the cross-fade (the blend and `ext` more on
       // each side, 15 to 30 frames, about a DoubleTake handshake) at its end or start.
       Rng ext_rng(opt.seed ^ kTransitionKey, static_cast<uint64_t>(i));
-      const int64_t ext = ext_rng.integer(kTransitionExtra[0], kTransitionExtra[1]);
+      const int64_t ext = ext_rng.integer(kOtherActionExtra[0], kOtherActionExtra[1]);
       const int64_t s = clip.switch_frame;
       caps.push_back(make_captions(clip.first, cap_rng, 1)[0]);
       ranges.push_back({0, std::min(frames, s + kSequentialBlend + ext)});
@@ -207,7 +214,8 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
 
 // The between clips' files (ids B000000..., mirrors MB000000...), listed and labelled as
 // write_sequential's: each captioned as its middle action alone.
-void write_between(const SynthOptions& opt, std::string& train_list, std::string& families, std::string& labels_out) {
+void write_between(const SynthOptions& opt, std::string& train_list, std::string& families,
+                   std::vector<std::string>& labels_out) {
   const fs::path root(opt.out);
   const int64_t n = opt.between;
   const int copies = opt.mirrors ? 2 : 1;
@@ -228,9 +236,9 @@ void write_between(const SynthOptions& opt, std::string& train_list, std::string
                                ", \"mirror_of\": " + (m ? json_string(base) : "null") +
                                ", \"action_start\": " + std::to_string(clip.action_start) +
                                ", \"action_end\": " + std::to_string(clip.action_end) +
-                               ", \"before\": " + json_string(m ? mirror_label(clip.before).family : clip.before.family) +
+                               ", \"before\": " + json_string(clip.before.family) +
                                ", \"action\": " + label_json(m ? mirror_label(a) : a, "train", clip.action_end - clip.action_start, "") +
-                               ", \"after\": " + json_string(m ? mirror_label(clip.after).family : clip.after.family) + "}";
+                               ", \"after\": " + json_string(clip.after.family) + "}";
     }
   });
   list_train_clips("B", family, copies, labels, train_list, families, labels_out);
@@ -277,14 +285,8 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
       fam += clip_name(i, m != 0) + " " + family[i] + "\n";
     }
   }
-  std::string seq_labels;
-  if (opt.sequential > 0) write_sequential(opt, lists[0], fam, seq_labels);
-  if (opt.between > 0) {
-    std::string between_labels;
-    write_between(opt, lists[0], fam, between_labels);
-    if (!seq_labels.empty()) seq_labels.insert(seq_labels.size() - 1, ",");  // it ends "}\n"
-    seq_labels += between_labels;
-  }
+  if (opt.sequential > 0) write_sequential(opt, lists[0], fam, labels);
+  if (opt.between > 0) write_between(opt, lists[0], fam, labels);
   write_text(root / "train.txt", lists[0]);
   write_text(root / "val.txt", lists[1]);
   write_text(root / "test.txt", lists[2]);
@@ -294,8 +296,7 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
   std::string json = "{\n\"format\": 1,\n\"fps\": 20,\n\"families\": [";
   for (size_t k = 0; k < family_names().size(); ++k) json += (k ? ", " : "") + json_string(family_names()[k]);
   json += "],\n\"clips\": {\n";
-  for (size_t k = 0; k < labels.size(); ++k) json += labels[k] + (k + 1 < labels.size() || !seq_labels.empty() ? ",\n" : "\n");
-  json += seq_labels + "}\n}\n";
+  json += json_entries(labels) + "}\n}\n";
   write_text(root / "labels.json", json);
 }
 
@@ -372,9 +373,7 @@ void write_two_person(const SynthOptions& opt, const ProgressFn& progress) {
   }
   std::string json = "{\n\"format\": 1,\n\"fps\": 20,\n\"interactions\": [";
   for (size_t k = 0; k < interaction_names().size(); ++k) json += (k ? ", " : "") + json_string(interaction_names()[k]);
-  json += "],\n\"sequences\": {\n";
-  for (size_t k = 0; k < labels.size(); ++k) json += labels[k] + (k + 1 < labels.size() ? ",\n" : "\n");
-  json += "}\n}\n";
+  json += "],\n\"sequences\": {\n" + json_entries(labels) + "}\n}\n";
   write_text(root / "labels.json", json);
 }
 

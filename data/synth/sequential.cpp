@@ -255,17 +255,18 @@ BetweenClip generate_between_clip(uint64_t seed, int64_t index) {
     const std::string& m = draw(middles);
     const std::string& c = draw(seconds);
     if (a == m || m == c) continue;
-    const int64_t e0 = pick.integer(kBetweenExtra[0], kBetweenExtra[1]), e1 = pick.integer(kBetweenExtra[0], kBetweenExtra[1]);
+    const int64_t e0 = pick.integer(kOtherActionExtra[0], kOtherActionExtra[1]),
+                  e1 = pick.integer(kOtherActionExtra[0], kOtherActionExtra[1]);
     for (int k = 0; k < kAttempts; ++k) {
       const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
       SynthClip mid = generate_family_clip(m, seed ^ kBetweenActionKey, static_cast<int64_t>(stream));
       const int64_t tm = mid.joints.size(0);
       if (e0 + tm + e1 > kMaxFrames || !ends_at_rest(mid.joints)) continue;
       SynthClip before = generate_family_clip(a, seed ^ kBetweenBeforeKey, static_cast<int64_t>(stream));
-      if (!ends_at_rest(before.joints)) continue;
-      SynthClip after = generate_family_clip(c, seed ^ kBetweenAfterKey, static_cast<int64_t>(stream));
       const int64_t tb = before.joints.size(0), n0 = kSequentialBlend + e0, n1 = kSequentialBlend + e1;
-      if (tb < n0 || after.joints.size(0) < n1) continue;
+      if (tb < n0 || !ends_at_rest(before.joints)) continue;
+      SynthClip after = generate_family_clip(c, seed ^ kBetweenAfterKey, static_cast<int64_t>(stream));
+      if (after.joints.size(0) < n1) continue;
       const Tensor tail = before.joints.narrow(0, tb - n0, n0).clone();
       const Tensor head = after.joints.narrow(0, 0, n1).clone();
       BetweenClip out;

@@ -16,6 +16,9 @@
 namespace pm::data::synth {
 
 constexpr int64_t kSequentialBlend = 10;  // frames over which the first action fades into the second
+// Frames of the other action beyond a cross-fade, drawn in [5, 20]: in the two-action clips'
+// sub-clips (dataset synth --transitions) and on each side of a between clip.
+constexpr int kOtherActionExtra[2] = {5, 20};
 
 struct SequentialClip {
   Tensor joints;        // (T, 22, 3), T <= 196, world as the single clips (origin, facing +Z at frame 0)
@@ -77,8 +80,6 @@ struct BetweenClip {
 // The middle actions: families that start standing and end at rest standing (neither sit_down
 // nor stand_up); a locomotion is redrawn until it stops, as a first action is.
 const std::vector<std::string>& between_families();
-// The frames of each neighbour beyond its cross-fade, drawn in [5, 20] for each side.
-constexpr int kBetweenExtra[2] = {5, 20};
 // Between clip `index`: the neighbour before from sequential_first_families(), the action from
 // between_families() (not the family of either neighbour), the one after from
 // sequential_second_families(); the last kSequentialBlend + e0 frames of the first, the whole

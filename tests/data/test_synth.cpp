@@ -626,6 +626,16 @@ TEST(Synth, MovingJoinsJoinTwoLocomotionsInMotion) {
   EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
 }
 
+// `after`'s train list is `before`'s followed by `added` clips, the first of them `first` and its
+// mirror M`first`.
+void expect_train_list_appended(const fs::path& before, const fs::path& after, size_t added, const std::string& first) {
+  const auto train = lines(after / "train.txt"), plain_train = lines(before / "train.txt");
+  ASSERT_EQ(train.size(), plain_train.size() + added);
+  EXPECT_TRUE(std::equal(plain_train.begin(), plain_train.end(), train.begin()));
+  EXPECT_EQ(train[plain_train.size()], first);
+  EXPECT_EQ(train[plain_train.size() + 1], "M" + first);
+}
+
 TEST(Synth, MovingJoinsAreTheLastSequentialClipsAndLeaveTheOthersAsTheyWere) {
   const fs::path four = temp_dir("seq_four"), six = temp_dir("seq_six_two_moving");
   SynthOptions opt;
@@ -660,11 +670,7 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
   synthesize_corpus(opt);
   // Every single-clip file, Mean/Std and the val/test lists are unchanged.
   expect_files_kept(plain, seq);
-  const auto train = lines(seq / "train.txt"), plain_train = lines(plain / "train.txt");
-  ASSERT_EQ(train.size(), plain_train.size() + 12);
-  EXPECT_TRUE(std::equal(plain_train.begin(), plain_train.end(), train.begin()));
-  EXPECT_EQ(train[plain_train.size()], "S000000");
-  EXPECT_EQ(train[plain_train.size() + 1], "MS000000");
+  expect_train_list_appended(plain, seq, 12, "S000000");
   std::map<std::string, std::string> fam;
   for (const std::string& l : lines(seq / "families.txt")) fam[l.substr(0, l.find(' '))] = l.substr(l.find(' ') + 1);
   const nlohmann::json labels = nlohmann::json::parse(slurp(seq / "labels.json"));
@@ -717,10 +723,10 @@ TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
     const int64_t T = c.joints.size(0);
     EXPECT_LE(T, kMaxFrames);
     // 5 to 20 frames of each neighbour beyond its cross-fade of kSequentialBlend frames.
-    EXPECT_GE(c.action_start, kBetweenExtra[0]);
-    EXPECT_LE(c.action_start, kBetweenExtra[1]);
-    EXPECT_GE(T - c.action_end - kSequentialBlend, kBetweenExtra[0]);
-    EXPECT_LE(T - c.action_end - kSequentialBlend, kBetweenExtra[1]);
+    EXPECT_GE(c.action_start, kOtherActionExtra[0]);
+    EXPECT_LE(c.action_start, kOtherActionExtra[1]);
+    EXPECT_GE(T - c.action_end - kSequentialBlend, kOtherActionExtra[0]);
+    EXPECT_LE(T - c.action_end - kSequentialBlend, kOtherActionExtra[1]);
     EXPECT_GE(c.action_end - c.action_start, 40 - kSequentialBlend);
     // Both the neighbour before and the action have come to rest before their cross-fades: the root
     // moves at most kRestSpeed over the 5 frames before each (a jog would move 0.6 m).
@@ -746,11 +752,7 @@ TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
   opt.between = 3, opt.out = with.string();
   synthesize_corpus(opt);
   expect_files_kept(plain, with);
-  const auto train = lines(with / "train.txt"), plain_train = lines(plain / "train.txt");
-  ASSERT_EQ(train.size(), plain_train.size() + 6);
-  EXPECT_TRUE(std::equal(plain_train.begin(), plain_train.end(), train.begin()));
-  EXPECT_EQ(train[plain_train.size()], "B000000");
-  EXPECT_EQ(train[plain_train.size() + 1], "MB000000");
+  expect_train_list_appended(plain, with, 6, "B000000");
   const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
   EXPECT_TRUE(labels.at("clips").contains("MS000001")) << "the sequential clips' labels are kept";
   for (int64_t i = 0; i < 3; ++i) {
