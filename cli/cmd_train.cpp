@@ -34,6 +34,9 @@ void add_train(CLI::App& app) {
                                                          "averaged checkpoint continues from its average)")
       ->check(CLI::ExistingFile)
       ->excludes("--resume");
+  prior->add_flag("--trans-emb", o->trans_emb, "A transition embedding, as DoubleTake's BABEL model: each frame's flag "
+                  "(1 on the frames of a caption's transition ranges, 1 on DoubleTake's handshakes) appended to its "
+                  "features; with --continue-from it is added to the prior, its output unchanged until trained");
   prior->add_option("--steps", o->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--batch", o->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
@@ -164,6 +167,10 @@ void add_train(CLI::App& app) {
                   "tenths; 10: the motion's scale)")->capture_default_str()->check(CLI::PositiveNumber);
   com->add_flag("--block-words", m->block_words, "Give the block its own bag of words over the training captions' "
                 "vocabulary (text mode; for priors whose text encoder lacks the interaction words; not in the original)");
+  com->add_option("--canon-weight", m->canon_weight, "Add this weight × the canon numbers' mean squared error to the "
+                  "loss (0: the original's loss, where they are 4 of the (1+T)·263 values; not in the original)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   com->add_flag("--person-roles", m->block.person_roles, "Tell the block which person owns the canon frame (person 0) "
                 "with a learned role token (not in the original)");
   com->add_option("--prior-precision", m->prior_precision, "The frozen prior's linear layers: fp32 (exact) or bf16 "

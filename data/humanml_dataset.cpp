@@ -74,6 +74,13 @@ std::vector<std::string_view> split(std::string_view s, char sep) {
   }
 }
 
+// A whole decimal integer (digits only); false for anything else or an overflow.
+bool parse_int(std::string_view s, int64_t& out) {
+  if (s.empty()) return false;
+  const auto [end, ec] = std::from_chars(s.data(), s.data() + s.size(), out);
+  return ec == std::errc() && end == s.data() + s.size();
+}
+
 // A quoted excerpt of user text for an error message, cut so a binary file cannot flood it.
 std::string excerpt(std::string_view s) {
   constexpr size_t kMax = 80;
@@ -122,6 +129,19 @@ TextLine parse_text_line(std::string_view line, const std::string& where) {
              " time, got ", excerpt(fields[2 + k]), "): ", excerpt(s));
     *dst[k] = std::isnan(*v) ? 0.0 : *v;
   }
+  // Ours: a fifth field "transition=a:b c:d" (any other fifth field is ignored, as the original does).
+  constexpr std::string_view kTransition = "transition=";
+  if (fields.size() >= 5 && strip(fields[4]).substr(0, kTransition.size()) == kTransition)
+    for (std::string_view range : split(strip(fields[4]).substr(kTransition.size()), ' ')) {
+      if (range.empty()) continue;
+      const size_t colon = range.find(':');
+      int64_t lo = -1, hi = -1;
+      const bool ok = colon != std::string_view::npos && parse_int(range.substr(0, colon), lo) &&
+                      parse_int(range.substr(colon + 1), hi) && lo >= 0 && lo < hi;
+      PM_CHECK(ok, where, ": malformed caption line (expected transition frames as 'from:to' with 0 <= from < to, got ",
+               excerpt(range), "): ", excerpt(s));
+      t.transition.emplace_back(lo, hi);
+    }
   return t;
 }
 
@@ -311,6 +331,10 @@ HumanMLDataset::Item HumanMLDataset::get(int64_t index, Generator& rng) const {
   std::memcpy(item.motion.data(), clip.data() + (r.begin + offset) * kFeatures,
               static_cast<size_t>(m * kFeatures) * sizeof(float));
   item.length = m;
+  item.transition = Tensor::zeros(Shape{opt_.max_motion_length});
+  for (const auto& [lo, hi] : text.transition)
+    for (int64_t f = std::max(lo, r.begin + offset); f < std::min(hi, r.begin + offset + m); ++f)
+      item.transition.data()[f - r.begin - offset] = 1.0f;
   item.caption = text.caption;
   item.tokens = pad_tokens(text.tokens, opt_.max_text_len, &item.sent_len);
   item.name = r.name;
@@ -333,6 +357,7 @@ HumanMLDataset::Batch collate(const std::vector<HumanMLDataset::Item>& items) {
   HumanMLDataset::Batch batch;
   batch.motion = Tensor::empty(Shape{B, T, F});  // (B, T, F)
   batch.mask = Tensor::zeros(Shape{B, T});       // (B, T)
+  batch.transition = Tensor::zeros(Shape{B, T});  // (B, T)
   for (int64_t b = 0; b < B; ++b) {
     const HumanMLDataset::Item& it = items[static_cast<size_t>(b)];
     PM_CHECK(it.motion.shape() == frame_shape, "collate: expected every item of shape ", frame_shape, ", got ",
@@ -341,6 +366,11 @@ HumanMLDataset::Batch collate(const std::vector<HumanMLDataset::Item>& items) {
              " for item ", b);
     std::memcpy(batch.motion.data() + b * T * F, it.motion.data(), static_cast<size_t>(T * F) * sizeof(float));
     std::fill(batch.mask.data() + b * T, batch.mask.data() + b * T + it.length, 1.0f);
+    if (it.transition.defined()) {
+      PM_CHECK(it.transition.numel() == T, "collate: expected ", T, " transition flags, got ", it.transition.numel(),
+               " for item ", b, " (", it.name, ")");
+      std::copy_n(it.transition.data(), T, batch.transition.data() + b * T);
+    }
     batch.lengths.push_back(it.length);
     batch.texts.push_back(it.caption);
     std::string joined;

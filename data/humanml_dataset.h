@@ -32,19 +32,26 @@ std::vector<int64_t> shuffled_indices(int64_t n, uint64_t seed, int64_t epoch);
 // ---------------------------------------------------------------------------------------------
 // Captions.
 
-// One line of texts/<id>.txt: `caption#tok/POS tok/POS ...#start#end`, times in seconds.
+// One line of texts/<id>.txt: `caption#tok/POS tok/POS ...#start#end`, times in seconds, and
+// optionally (ours; the original's split('#') ignores it) a fifth field naming the frames of the
+// clip that belong to a neighbouring action, not to the caption: `transition=` and space-separated
+// `from:to` ranges, frame numbers of the whole clip, `to` exclusive (`#transition=0:25 110:130`);
+// any other fifth field is ignored. A trans_emb model is trained
+// with those frames flagged, as DoubleTake's BABEL model is with BABEL's transitions (§4.6).
 struct TextLine {
   std::string caption;
   std::vector<std::string> tokens;  // split on single spaces, as the original's split(' ')
   // Start and end in seconds, kept as double: the sub-clip bounds int(start·20) must truncate exactly
   // as Python's float arithmetic does. NaN is read as 0, as the original does.
   double start = 0.0, end = 0.0;
+  std::vector<std::pair<int64_t, int64_t>> transition;  // [from, to) frame ranges of the clip
   bool whole_clip() const { return start == 0.0 && end == 0.0; }
 };
 
 // Parses one line (surrounding whitespace ignored; fields after the fourth are ignored, as the
-// original's split('#') does). Throws naming `where` for fewer than four fields or a time that is
-// not a number. The caption parser the fuzz target drives.
+// original's split('#') does, but for a fifth `transition=...`). Throws naming `where` for fewer
+// than four fields, a time that is not a number, or a transition range that is not `from:to` with
+// 0 <= from < to. The caption parser the fuzz target drives.
 TextLine parse_text_line(std::string_view line, const std::string& where);
 // Every non-blank line of a caption file; `where` is the file, errors add the line number. Throws
 // for a file with no caption at all.
@@ -71,6 +78,7 @@ class HumanMLDataset {
  public:
   struct Item {
     Tensor motion;  // (max_motion_length, F), normalised; frames >= length are zero
+    Tensor transition;  // (max_motion_length): 1 on the crop's frames in the caption's transition ranges
     int64_t length = 0;
     std::string caption;
     std::vector<std::string> tokens;  // sos/OTHER, up to max_text_len tokens, eos/OTHER, unk/OTHER padding
@@ -80,6 +88,7 @@ class HumanMLDataset {
   struct Batch {
     Tensor motion;                 // (B, max_motion_length, F), frames-major
     Tensor mask;                   // (B, max_motion_length): 1 for frames < length, else 0
+    Tensor transition;             // (B, max_motion_length): the items' transition flags
     std::vector<int64_t> lengths;  // (B)
     std::vector<std::string> texts;
     std::vector<std::string> tokens;  // each item's tokens joined by '_', as t2m_collate does

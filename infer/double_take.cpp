@@ -222,6 +222,21 @@ std::vector<float> second_take_mask(int64_t n2, int64_t m, const DoubleTakeOptio
   return mask;
 }
 
+Tensor first_take_transition_flags(const std::vector<int64_t>& len, int64_t h, int64_t N) {
+  const auto K = static_cast<int64_t>(len.size());
+  PM_CHECK(K >= 1 && h >= 0, "first_take_transition_flags: expected at least one interval and h >= 0, got ", K, " and ", h);
+  Tensor flags = Tensor::zeros(Shape{K, N});
+  for (int64_t i = 0; i < K; ++i) {
+    const int64_t L = len[static_cast<size_t>(i)];
+    PM_CHECK(L >= 2 * h && L <= N, "first_take_transition_flags: interval ", i, " has ", L,
+             " frames; expected 2h = ", 2 * h, " to N = ", N);
+    float* row = flags.data() + i * N;
+    if (i > 0) std::fill(row, row + h, 1.0f);
+    if (i + 1 < K) std::fill(row + L - h, row + L, 1.0f);
+  }
+  return flags;
+}
+
 data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& intervals, const DoubleTakeOptions& opt,
                              std::vector<std::string>* unknown) {
   const int64_t max_frames = model.config.extra.value("max_frames", int64_t{data::kMaxFrames});
@@ -246,10 +261,13 @@ data::MotionFile double_take(const nn::Mdm& model, const std::vector<Interval>& 
   const int64_t guided_rows = opt.max_rows > 0 ? std::max<int64_t>(1, opt.max_rows / 2) : 0;
   std::vector<int64_t> starts = chunk_starts(K, guided_rows);
   std::vector<std::unique_ptr<Denoiser>> parts;
+  // A trans_emb model is told where the handshakes are; the second take's flags are all 0.
+  const Tensor flags = model.config.trans_emb ? first_take_transition_flags(len, h, N) : Tensor();
   for (size_t k = 0; k + 1 < starts.size(); ++k) {
     const int64_t a = starts[k], n = starts[k + 1] - a;
     parts.push_back(std::make_unique<GuidedDenoiser>(model, text.narrow(0, a, n).clone(), std::vector<float>(n, opt.guidance),
-                                                     std::vector<int64_t>(len.begin() + a, len.begin() + a + n)));
+                                                     std::vector<int64_t>(len.begin() + a, len.begin() + a + n),
+                                                     flags.defined() ? flags.narrow(0, a, n).clone() : Tensor()));
   }
   ChunkedDenoiser chunked(std::move(parts), starts);
   RecordingDenoiser first_denoiser(chunked);

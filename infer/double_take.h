@@ -32,6 +32,10 @@
 // Only the 126 rotation features are turned; joints come from the positions. It breaks up the fast
 // mode above but, on `eval doubletake`, not the accuracy gap (README), so it is not the default.
 //
+// A model with a transition embedding (trans_emb, DoubleTake's BABEL model, §4.3) is told which
+// frames are handshakes: in the first take the flag is 1 on frames [0, h) of every interval but the
+// first and [len_i − h, len_i) of every interval but the last; in the second take it is 0.
+//
 // Chunking: `max_rows` bounds the rows of one network forward (default 32; the built-in prior then
 // needs about 0.25 GB plus 6.5 MB per interval, 0.8 GB for 10 minutes). The noise is drawn for the whole batch
 // and each row's forward depends on that row alone, so any chunk size gives the same bits.
@@ -80,6 +84,9 @@ std::vector<int64_t> double_take_lengths(const std::vector<Interval>& intervals,
 // The denoising steps double_take runs for `intervals` intervals (the progress callback's total):
 // the first take's, plus the second take's when it runs.
 int64_t double_take_steps(const nn::Mdm& model, const DoubleTakeOptions& opt, int64_t intervals);
+
+// The first take's transition flags for a trans_emb model (above), (K, N): 1 on the handshakes.
+Tensor first_take_transition_flags(const std::vector<int64_t>& len, int64_t h, int64_t N);
 
 // The first take's handshake cross-fade on rows x (K, N, F) with lengths len, in place (§4.3).
 void blend_handshakes(Tensor& x, const std::vector<int64_t>& len, int64_t h);

@@ -7,14 +7,17 @@
 
 namespace pm::infer {
 
-MdmDenoiser::MdmDenoiser(const nn::Mdm& model, Tensor text, std::vector<uint8_t> uncond, std::vector<int64_t> lengths)
-    : model_(model), text_(std::move(text)), uncond_(std::move(uncond)), lengths_(std::move(lengths)) {}
+MdmDenoiser::MdmDenoiser(const nn::Mdm& model, Tensor text, std::vector<uint8_t> uncond, std::vector<int64_t> lengths,
+                         Tensor transition)
+    : model_(model), text_(std::move(text)), uncond_(std::move(uncond)), lengths_(std::move(lengths)),
+      transition_(std::move(transition)) {}
 
 Tensor MdmDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
-  return model_.forward(x_t, IndexTensor(Shape{x_t.size(0)}, t), text_, uncond_, lengths_);
+  return model_.forward(x_t, IndexTensor(Shape{x_t.size(0)}, t), text_, uncond_, lengths_, transition_);
 }
 
-GuidedDenoiser::GuidedDenoiser(const nn::Mdm& model, Tensor text, std::vector<float> scale, std::vector<int64_t> lengths)
+GuidedDenoiser::GuidedDenoiser(const nn::Mdm& model, Tensor text, std::vector<float> scale, std::vector<int64_t> lengths,
+                               Tensor transition)
     : model_(model), scale_(std::move(scale)) {
   const int64_t B = text.size(0);
   PM_CHECK(static_cast<int64_t>(scale_.size()) == B, "GuidedDenoiser: expected ", B, " guidance scales, got ",
@@ -27,6 +30,7 @@ GuidedDenoiser::GuidedDenoiser(const nn::Mdm& model, Tensor text, std::vector<fl
     lengths2_ = lengths;
     lengths2_.insert(lengths2_.end(), lengths.begin(), lengths.end());
   }
+  if (transition.defined()) transition2_ = concat({transition, transition}, 0);
 }
 
 Tensor GuidedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
@@ -34,7 +38,8 @@ Tensor GuidedDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>&
   PM_CHECK(B == static_cast<int64_t>(scale_.size()), "GuidedDenoiser: built for ", scale_.size(), " rows, got ", B);
   std::vector<int64_t> t2 = t;
   t2.insert(t2.end(), t.begin(), t.end());
-  Tensor both = model_.forward(concat({x_t, x_t}, 0), IndexTensor(Shape{2 * B}, t2), text2_, uncond2_, lengths2_);
+  Tensor both = model_.forward(concat({x_t, x_t}, 0), IndexTensor(Shape{2 * B}, t2), text2_, uncond2_, lengths2_,
+                               transition2_);
   const int64_t n = x_t.numel() / B;
   Tensor out = Tensor::empty(x_t.shape());
   for (int64_t b = 0; b < B; ++b) {

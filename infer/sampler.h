@@ -22,10 +22,12 @@ class Denoiser {
   virtual Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) = 0;
 };
 
-// The network with a cached text embedding (B, clip_dim) and per-row uncond flags.
+// The network with a cached text embedding (B, clip_dim) and per-row uncond flags. `transition`
+// (B, T), for a trans_emb model: each frame's flag (nn::Mdm::forward); undefined: all 0.
 class MdmDenoiser : public Denoiser {
  public:
-  MdmDenoiser(const nn::Mdm& model, Tensor text, std::vector<uint8_t> uncond = {}, std::vector<int64_t> lengths = {});
+  MdmDenoiser(const nn::Mdm& model, Tensor text, std::vector<uint8_t> uncond = {}, std::vector<int64_t> lengths = {},
+              Tensor transition = Tensor());
   Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) override;
 
  private:
@@ -33,13 +35,15 @@ class MdmDenoiser : public Denoiser {
   Tensor text_;
   std::vector<uint8_t> uncond_;
   std::vector<int64_t> lengths_;
+  Tensor transition_;
 };
 
 // Classifier-free guidance on x̂0: G(∅) + s·(G(c) − G(∅)) with a per-row scale s. The conditional
 // and unconditional rows go through one forward of 2B rows.
 class GuidedDenoiser : public Denoiser {
  public:
-  GuidedDenoiser(const nn::Mdm& model, Tensor text, std::vector<float> scale, std::vector<int64_t> lengths = {});
+  GuidedDenoiser(const nn::Mdm& model, Tensor text, std::vector<float> scale, std::vector<int64_t> lengths = {},
+                 Tensor transition = Tensor());
   Tensor predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) override;
 
  private:
@@ -48,6 +52,7 @@ class GuidedDenoiser : public Denoiser {
   std::vector<float> scale_;
   std::vector<uint8_t> uncond2_;
   std::vector<int64_t> lengths2_;
+  Tensor transition2_;  // (2B, T) or undefined
 };
 
 // Inpainting by x̂0 replacement: x̂0 ← x̂0·(1 − M) + known·M, with M hard (0/1) or soft (fractional),

@@ -16,7 +16,7 @@ template <class V>
 void read(const nlohmann::json& j, const char* key, V& out) { read_config_key(j, key, out, "MDM config"); }
 const char* kKnownKeys[] = {"arch", "latent_dim", "layers", "heads", "ff_size", "dropout", "activation", "njoints",
                             "nfeats", "data_rep", "cond_mode", "dataset", "clip_dim", "cond_mask_prob",
-                            "mask_frames", "norm_first", "text_encoder"};
+                            "mask_frames", "norm_first", "text_encoder", "trans_emb"};
 }  // namespace
 
 nlohmann::json MdmConfig::to_json() const {
@@ -37,6 +37,7 @@ nlohmann::json MdmConfig::to_json() const {
   j["cond_mask_prob"] = cond_mask_prob;
   j["mask_frames"] = mask_frames;
   j["norm_first"] = norm_first;
+  if (trans_emb) j["trans_emb"] = true;  // absent: false, so files without it keep their bytes
   j["text_encoder"] = text_encoder;
   return j;
 }
@@ -60,6 +61,7 @@ MdmConfig MdmConfig::from_json(const nlohmann::json& j) {
   read(j, "cond_mask_prob", c.cond_mask_prob);
   read(j, "mask_frames", c.mask_frames);
   read(j, "norm_first", c.norm_first);
+  read(j, "trans_emb", c.trans_emb);
   if (j.contains("text_encoder")) c.text_encoder = j.at("text_encoder");
   c.extra = j;
   for (const char* k : kKnownKeys) c.extra.erase(k);
@@ -86,7 +88,8 @@ Mdm::Mdm(const MdmConfig& c, Generator& init, int64_t split_at) : config(c), spl
   PM_CHECK(split_at <= c.layers, "MDM: cannot split ", c.layers, " layers after layer ", split_at);
   const int64_t D = c.latent_dim;
   auto& input_process = register_module("input_process", std::make_unique<ModuleList>());
-  pose_embedding = &input_process.add_named("poseEmbedding", std::make_unique<Linear>(c.input_feats(), D, init));
+  const int64_t in = c.input_feats() + (c.trans_emb ? MdmConfig::kTransEmbDim : 0);
+  pose_embedding = &input_process.add_named("poseEmbedding", std::make_unique<Linear>(in, D, init));
   sequence_pos_encoder = &register_module("sequence_pos_encoder", std::make_unique<PositionalEncoding>(D, c.dropout));
   EncoderLayerOptions lo;
   lo.d = D;
@@ -107,6 +110,8 @@ Mdm::Mdm(const MdmConfig& c, Generator& init, int64_t split_at) : config(c), spl
   embed_text = c.cond_mode == "text" ? &register_module("embed_text", std::make_unique<Linear>(c.clip_dim, D, init)) : nullptr;
   auto& output_process = register_module("output_process", std::make_unique<ModuleList>());
   pose_final = &output_process.add_named("poseFinal", std::make_unique<Linear>(D, c.input_feats(), init));
+  if (c.trans_emb)
+    emb_trans = &register_module("emb_trans_or_not", std::make_unique<Embedding>(2, MdmConfig::kTransEmbDim, init));
   if (!c.text_encoder.is_null())
     text_encoder_ = &register_module(
         "text_encoder", std::make_unique<BuiltinTextEncoder>(BuiltinTextOptions::from_json(c.text_encoder), init));
@@ -161,13 +166,27 @@ Tensor Mdm::condition(const IndexTensor& t, const Tensor& text, const std::vecto
   return add(emb, embed_text->forward(mask_mul(text, keep)));
 }
 
-Tensor Mdm::embed_sequence(const Tensor& x_t, const Tensor& emb) const {
+Tensor Mdm::embed_sequence(const Tensor& x_t, const Tensor& emb, const Tensor& transition) const {
   const int64_t F = config.input_feats(), D = config.latent_dim;
   PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == F, "MDM: expected x_t of shape (B, T, ", F, "), got ", x_t.shape());
   const int64_t B = x_t.size(0), T = x_t.size(1);
   PM_CHECK(T + 1 <= sequence_pos_encoder->pe.size(0), "MDM: ", T, " frames exceed the positional table");
   PM_CHECK(emb.shape() == (Shape{B, D}), "MDM: expected a condition token of shape [", B, ", ", D, "], got ", emb.shape());
-  Tensor x = pose_embedding->forward(x_t);                                        // (B, T, D)
+  Tensor x;
+  if (emb_trans) {
+    PM_CHECK(!transition.defined() || transition.shape() == (Shape{B, T}), "MDM: expected transition flags of shape [",
+             B, ", ", T, "], got ", transition.defined() ? transition.shape().str() : "none");
+    std::vector<int64_t> flags(static_cast<size_t>(B * T), 0);
+    for (int64_t i = 0; transition.defined() && i < B * T; ++i) {
+      const float v = transition.data()[i];
+      PM_CHECK(v == 0.0f || v == 1.0f, "MDM: transition flags must be 0 or 1, got ", v, " at row ", i / T, ", frame ", i % T);
+      flags[static_cast<size_t>(i)] = v == 1.0f;
+    }
+    const Tensor flag_emb = emb_trans->forward(IndexTensor(Shape{B, T}, std::move(flags)));  // (B, T, 4)
+    x = pose_embedding->forward(concat({x_t, flag_emb}, 2));                                // (B, T, D)
+  } else {
+    x = pose_embedding->forward(x_t);  // (B, T, D)
+  }
   return sequence_pos_encoder->forward(concat({emb.reshape(Shape{B, 1, D}), x}, 1));  // (B, T+1, D)
 }
 
@@ -187,11 +206,11 @@ Tensor Mdm::run_layers(const Tensor& seq, int64_t begin, int64_t end, const Tens
 Tensor Mdm::output(const Tensor& h) const { return pose_final->forward(narrow(h, 1, 1, h.size(1) - 1)); }
 
 Tensor Mdm::forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond,
-                    const std::vector<int64_t>& lengths) const {
+                    const std::vector<int64_t>& lengths, const Tensor& transition) const {
   const int64_t F = config.input_feats();
   PM_CHECK(x_t.ndim() == 3 && x_t.size(2) == F, "MDM: expected x_t of shape (B, T, ", F, "), got ", x_t.shape());
   const int64_t B = x_t.size(0), T = x_t.size(1);
-  const Tensor seq = embed_sequence(x_t, condition(t, text, uncond, B));
+  const Tensor seq = embed_sequence(x_t, condition(t, text, uncond, B), transition);
   Tensor kpm;
   if (config.mask_frames) {
     PM_CHECK(static_cast<int64_t>(lengths.size()) == B, "MDM: mask_frames needs ", B, " lengths, got ", lengths.size());
@@ -260,6 +279,26 @@ std::unique_ptr<Mdm> load_mdm(const std::string& path, Checkpoint* ckpt_out) {
   Checkpoint ck = load_checkpoint(path);
   auto m = mdm_from_checkpoint(ck, path);
   if (ckpt_out) *ckpt_out = std::move(ck);
+  return m;
+}
+
+std::unique_ptr<Mdm> with_transition_embedding(const Mdm& source, Generator& init) {
+  PM_CHECK(!source.config.trans_emb, "MDM: the model already has a transition embedding (trans_emb)");
+  MdmConfig c = source.config;
+  c.trans_emb = true;
+  auto m = std::make_unique<Mdm>(c, init, source.split);
+  NamedTensors state = source.state_dict();
+  const int64_t F = c.input_feats(), W = F + MdmConfig::kTransEmbDim;
+  for (auto& [key, value] : state) {
+    if (key != "input_process.poseEmbedding.weight") continue;
+    const int64_t D = value.size(0);
+    Tensor wide = Tensor::zeros(Shape{D, W});
+    for (int64_t r = 0; r < D; ++r) std::copy_n(value.data() + r * F, F, wide.data() + r * W);
+    value = wide;
+  }
+  for (const auto& [key, value] : m->state_dict())
+    if (key == "emb_trans_or_not.weight") state.emplace_back(key, value.clone());
+  m->load_state_dict(state, {}, "with_transition_embedding");
   return m;
 }
 

@@ -29,6 +29,10 @@ struct MdmConfig {
   float cond_mask_prob = 0.1f;
   bool mask_frames = false;  // key-padding mask over padded frames (not in the original checkpoints)
   bool norm_first = false;
+  // DoubleTake's BABEL model (doubleTake_MDM, spec §4.3): a per-frame flag, 1 on the frames that
+  // belong to a neighbouring action (the handshakes), looked up in emb_trans_or_not (2 × 4) and
+  // appended to each frame's features, so input_process.poseEmbedding takes F + 4.
+  bool trans_emb = false;
   // The text encoder the model was trained with: null for CLIP (kept outside the checkpoint, as the
   // original does), or the built-in encoder's options ({"type": "builtin", "vocab": [...], ...}),
   // whose weights are then part of the state dict under text_encoder.*.
@@ -36,6 +40,7 @@ struct MdmConfig {
   nlohmann::json extra;      // every other args.json key, kept so a round trip loses nothing
 
   int64_t input_feats() const { return njoints * nfeats; }
+  static constexpr int64_t kTransEmbDim = 4;  // the flag's embedding width (nn.Embedding(2, 4))
   nlohmann::json to_json() const;
   // Throws a pm::Error naming the key for a missing, mistyped or unsupported value.
   static MdmConfig from_json(const nlohmann::json& j);
@@ -50,18 +55,20 @@ class Mdm : public Module {
 
   // x_t (B, T, F); t (B) in [0, 5000); text (B, clip_dim), or undefined for cond_mode "no_cond";
   // uncond (B) 1 = drop the condition for that row (CFG's unconditional half); lengths (B) are
-  // only read with mask_frames. Returns x0 (B, T, F). In training mode each row's condition is
-  // also dropped with probability cond_mask_prob.
+  // only read with mask_frames; transition (B, T), 0 or 1 per frame, is only read with trans_emb
+  // (undefined: all 0). Returns x0 (B, T, F). In training mode each row's condition is also dropped
+  // with probability cond_mask_prob.
   Tensor forward(const Tensor& x_t, const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond = {},
-                 const std::vector<int64_t>& lengths = {}) const;
+                 const std::vector<int64_t>& lengths = {}, const Tensor& transition = Tensor()) const;
 
   // The forward's stages, for models that act between them (ComMDM):
   // the condition token emb (B, D): timestep embedding plus the masked text embedding;
   // keep_out, when given, receives (B, 1): 1 where a row kept its text, 0 where it was dropped.
   Tensor condition(const IndexTensor& t, const Tensor& text, const std::vector<uint8_t>& uncond, int64_t B,
                    Tensor* keep_out = nullptr) const;
-  // [emb; input_process(x_t)] with the positional encoding, (B, T+1, D);
-  Tensor embed_sequence(const Tensor& x_t, const Tensor& emb) const;
+  // [emb; input_process(x_t)] with the positional encoding, (B, T+1, D) (with trans_emb, each
+  // frame's features first get its transition flag's embedding, as forward's);
+  Tensor embed_sequence(const Tensor& x_t, const Tensor& emb, const Tensor& transition = Tensor()) const;
   // encoder layers [begin, end) of all `layers` (split or not);
   Tensor run_layers(const Tensor& seq, int64_t begin, int64_t end, const Tensor& key_padding_mask = Tensor()) const;
   // output_process of the frames (the condition token dropped), (B, T, F).
@@ -94,6 +101,7 @@ class Mdm : public Module {
   TimestepEmbedder* embed_timestep;
   Linear* embed_text;
   Linear* pose_final;       // output_process.poseFinal
+  Embedding* emb_trans = nullptr;  // emb_trans_or_not (trans_emb only)
 
  private:
   BuiltinTextEncoder* text_encoder_ = nullptr;
@@ -111,6 +119,11 @@ void check_pe_tables(const NamedTensors& state, const std::string& path);
 // Removes from `ck` the positional-encoding tables that a load would rebuild bit for bit (those
 // equal to a fresh model's), so a shipped file need not carry 2 × 5000 × D floats. Returns how many.
 int64_t drop_regenerable_tables(Checkpoint& ck);
+
+// A trans_emb copy of a model without one (train prior --continue-from --trans-emb): every
+// parameter copied, poseEmbedding widened by kTransEmbDim zero columns, so the copy's output equals
+// the source's whatever the flags, and emb_trans_or_not drawn from `init` as nn.Embedding's N(0, 1).
+std::unique_ptr<Mdm> with_transition_embedding(const Mdm& source, Generator& init);
 
 // Attaches the CLIP file at `clip_path` to a CLIP model (nothing for "" or a model with the built-in
 // encoder). Files are read once per process and shared between models (blends, ComMDM persons).

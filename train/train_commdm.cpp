@@ -60,11 +60,22 @@ Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix) {
   return keep;
 }
 
+Tensor canon_l2(const Tensor& pred, const Tensor& target) {
+  PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape() && pred.size(1) >= 1 && pred.size(2) >= 4,
+           "canon_l2: expected pred and target (B, 1+T, F >= 4) of one shape, got ", pred.shape(), " and ", target.shape());
+  const int64_t B = pred.size(0), T1 = pred.size(1), F = pred.size(2);
+  Tensor sel = Tensor::zeros(Shape{1, T1, F});
+  std::fill_n(sel.data(), 4, static_cast<float>(1.0 / (4.0 * static_cast<double>(B))));
+  const Tensor d = sub(pred, target);
+  return sum(mask_mul(mul(d, d), sel));
+}
+
 TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, "train commdm: batch, steps and save_every must be positive");
   PM_CHECK(!opt.out.empty(), "train commdm: an output checkpoint path is required");
   PM_CHECK(opt.mode == "text" || opt.mode == "prefix", "train commdm: --mode must be text or prefix, got '", opt.mode, "'");
   PM_CHECK(opt.max_train >= 0, "train commdm: --max-train must be >= 0, got ", opt.max_train);
+  PM_CHECK(opt.canon_weight >= 0, "train commdm: --canon-weight must be >= 0, got ", opt.canon_weight);
   data::TwoPersonOptions dopt;
   dopt.mode = opt.mode == "text" ? data::TwoPersonMode::text : data::TwoPersonMode::prefix;
   dopt.max_sequences = opt.max_train;
@@ -77,6 +88,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   nlohmann::json settings = {{"mode", opt.mode},   {"prefix", opt.prefix}, {"max_train", opt.max_train},
                              {"splits", opt.splits}, {"batch", opt.batch},   {"lr", opt.lr},
                              {"seed", opt.seed}};
+  if (opt.canon_weight > 0) settings["canon_weight"] = opt.canon_weight;  // absent: 0, the original's loss
   const Precision prior_precision = parse_precision(opt.prior_precision);
   if (prior_precision != Precision::kFp32) settings["prior_precision"] = opt.prior_precision;  // absent: fp32
   const Precision precision = parse_precision(opt.precision);
@@ -95,6 +107,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("prior_precision")) stored["prior_precision"] = "fp32";
     now["precision"] = opt.precision;
     if (!stored.contains("precision")) stored["precision"] = "fp32";
+    now["canon_weight"] = opt.canon_weight;
+    if (!stored.contains("canon_weight")) stored["canon_weight"] = 0.0;
     const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
         {"func", opt.block.func, have.func},
         {"com_layers", opt.block.layers, have.layers},
@@ -218,6 +232,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     const Tensor words = has_text ? model->bag_of_words(d.texts) : Tensor();
     const Tensor x0_hat = model->forward_persons({x_t, other_t}, tt, text, uncond, {0}, roles, words)[0];
     Tensor loss = masked_l2(x0_hat, d.motion, d.mask);
+    if (opt.canon_weight > 0) loss = add(loss, mul(canon_l2(x0_hat, d.motion), static_cast<float>(opt.canon_weight)));
     loss.backward();
     adam.step();
     ++step;

@@ -40,6 +40,10 @@ struct ComMdmTrainOptions {
   // Fresh text-mode runs: block_words from the training captions' words (nn::ComMdmConfig).
   bool block_words = false;
   int64_t prefix = 20;     // prefix mode: known frames after the canon frame
+  // Ours, not the original's (0, the default): add canon_weight × the mean squared error of the
+  // canon frame's 4 numbers (in the diffusion's space, canon_gain applied) to the loss, where the
+  // original's masked MSE gives them 4 of (1+T)·263 values' weight.
+  double canon_weight = 0;
   int64_t batch = 64;
   int64_t steps = 1000;
   double lr = 1e-4;
@@ -53,5 +57,9 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt);
 // Prefix mode's noise filter for q_sample: (1, T1, F), ones on the canon frame and the `prefix`
 // frames after it (those entries of x_t are √ᾱ_t·x0, no noise), zeros elsewhere.
 Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix);
+
+// The mean squared error of the canon frame's 4 numbers, (B, T1, F) → []: Σ_b Σ_k<4 (pred −
+// target)²[b, 0, k] / (4·B).
+Tensor canon_l2(const Tensor& pred, const Tensor& target);
 
 }  // namespace pm::train

@@ -149,6 +149,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     }
     if (stored.contains("continued_from")) settings["continued_from"] = stored["continued_from"];
     check_resume_settings(what, opt.out, stored, now);
+    PM_CHECK(!opt.trans_emb || model->config.trans_emb, what, ": ", opt.out, " has no transition embedding, and a "
+             "resumed run cannot add one (start the run with --trans-emb)");
   } else if (finetune) {
     const nn::Checkpoint prior = nn::load_checkpoint(opt.init_from);
     model = nn::mdm_from_checkpoint(prior, opt.init_from);
@@ -175,6 +177,12 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
              " carries no normalisation (a converted prior): fine-tune it with train control, or train a fresh prior");
     PM_CHECK(prior.step >= 0, what, ": ", opt.continue_from, " records no training step; --continue-from needs the "
              "step it stopped at (a checkpoint written by train prior or pack)");
+    if (opt.trans_emb && !model->config.trans_emb) {
+      Generator init(opt.seed ^ 0x7A11E5B0C0FFEEull);
+      model = nn::with_transition_embedding(*model, init);
+      nn::attach_clip(*model, opt.clip);
+      settings["trans_emb_added"] = true;
+    }
     step = prior.step;
     PM_CHECK(step < opt.steps, what, ": ", opt.continue_from, " is already at step ", step, "; --steps (the total) is ",
              opt.steps);
@@ -186,6 +194,7 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
                                   {"train", before}};
   } else {
     nn::MdmConfig c = opt.model;
+    c.trans_emb = c.trans_emb || opt.trans_emb;
     std::shared_ptr<const nn::Clip> clip;
     if (!opt.clip.empty()) {  // CLIP text: no built-in encoder; embeddings as wide as CLIP's
       clip = nn::load_clip(opt.clip);
@@ -274,7 +283,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     // Fine-tuning: the control features stay clean in x_t (√ᾱ_t·x0); the loss still covers all.
     Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise, b.keep);
     Tensor text = model->encode_text(b.batch.texts);
-    Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text);
+    Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text, {}, {},
+                                   model->config.trans_emb ? b.batch.transition : Tensor());
     Tensor loss = masked_l2(x0_hat, b.batch.motion, b.batch.mask);
     loss.backward();
     if (opt.grad_clip > 0) nn::clip_grad_norm(flat, opt.grad_clip);

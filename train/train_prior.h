@@ -32,6 +32,11 @@ struct PriorTrainOptions {
   // total, so step k's draws are the ones an unbroken run would have made at k. Not a fine-tune:
   // no mask, no noise filtering; recorded as "continued_from" (path, step, fingerprint).
   std::string continue_from;
+  // A transition embedding (nn::MdmConfig::trans_emb, DoubleTake's BABEL model): a fresh run builds
+  // the model with one; --continue-from adds one to a prior without it (nn::with_transition_embedding:
+  // its output is unchanged until training moves the new weights). Each item's frames in its
+  // caption's transition ranges (data::TextLine) are flagged 1.
+  bool trans_emb = false;
   // The CLIP file (nn/clip.h) for models whose text encoder is CLIP: a converted prior to fine-tune
   // or resume, or a fresh prior trained on CLIP text embeddings instead of the built-in encoder.
   std::string clip;

@@ -89,13 +89,17 @@ std::string label_json(const MotionLabel& l, const std::string& split, int64_t f
   return o.str();
 }
 
-// A caption's time range in frames; [0, 0) is the whole clip (HumanML3D's "#0.0#0.0").
+// A caption's time range in frames; [0, 0) is the whole clip (HumanML3D's "#0.0#0.0"). `transition`:
+// the clip's frames in it that show a neighbouring action ([from, to) pairs), for trans_emb priors.
 struct FrameRange {
   int64_t from = 0, to = 0;
+  std::vector<std::pair<int64_t, int64_t>> transition;
 };
 
 // HumanML3D caption lines: "caption#tokens#from#to", the range in seconds. A sub-clip's times are
 // written a tenth of a frame past its frames, so the loader's trunc(seconds · fps) gives them back.
+// Transition frames follow in a fifth field, "#transition=a:b c:d" (data::TextLine), which the original's
+// reader ignores.
 std::string caption_lines(const std::vector<std::string>& captions, const std::vector<FrameRange>& ranges = {}) {
   std::string out;
   for (size_t i = 0; i < captions.size(); ++i) {
@@ -104,7 +108,9 @@ std::string caption_lines(const std::vector<std::string>& captions, const std::v
     if (r.to > 0)
       std::snprintf(times, sizeof times, "%.3f#%.3f", (static_cast<double>(r.from) + 0.1) / kFps,
                     (static_cast<double>(r.to) + 0.1) / kFps);
-    out += captions[i] + "#" + token_line(captions[i]) + "#" + times + "\n";
+    std::string transition;
+    for (const auto& [a, b] : r.transition) transition += (transition.empty() ? "#transition=" : " ") + std::to_string(a) + ":" + std::to_string(b);
+    out += captions[i] + "#" + token_line(captions[i]) + "#" + times + transition + "\n";
   }
   return out;
 }
@@ -191,10 +197,12 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
       Rng ext_rng(opt.seed ^ kTransitionKey, static_cast<uint64_t>(i));
       const int64_t ext = ext_rng.integer(kOtherActionExtra[0], kOtherActionExtra[1]);
       const int64_t s = clip.switch_frame;
+      // Their transition frames are the cross-fade and the other action's.
+      const int64_t end1 = std::min(frames, s + kSequentialBlend + ext), start2 = std::max<int64_t>(0, s - ext);
       caps.push_back(make_captions(clip.first, cap_rng, 1)[0]);
-      ranges.push_back({0, std::min(frames, s + kSequentialBlend + ext)});
+      ranges.push_back({0, end1, {{s, end1}}});
       caps.push_back(make_captions(clip.second, cap_rng, 1)[0]);
-      ranges.push_back({std::max<int64_t>(0, s - ext), frames});
+      ranges.push_back({start2, frames, {{start2, s + kSequentialBlend}}});
     }
     const std::string base = "S" + clip_id(i);
     for (int m = 0; m < copies; ++m) {
@@ -226,10 +234,13 @@ void write_between(const SynthOptions& opt, std::string& train_list, std::string
     Rng cap_rng(opt.seed ^ kCaptionKey ^ kBetweenKey, static_cast<uint64_t>(i));
     const std::vector<std::string> caps = make_captions(clip.action, cap_rng, 3);
     const int64_t frames = clip.joints.size(0);
+    // Whole-clip captions whose transition frames are the neighbours and the cross-fades into them.
+    const std::vector<FrameRange> ranges(
+        caps.size(), FrameRange{0, 0, {{0, clip.action_start + kSequentialBlend}, {clip.action_end, frames}}});
     const std::string base = "B" + clip_id(i);
     for (int m = 0; m < copies; ++m) {
       const std::string id = (m ? "M" : "") + base;
-      write_clip_files(root, id, clip.joints, caps, m != 0);
+      write_clip_files(root, id, clip.joints, caps, m != 0, ranges);
       const MotionLabel& a = clip.action;
       labels[i * copies + m] = json_string(id) + ": {\"family\": " + json_string(family[i]) +
                                ", \"split\": \"train\", \"frames\": " + std::to_string(frames) +

@@ -18,6 +18,7 @@
 #include "data/npy.h"
 #include "data/synth/corpus.h"
 #include "data/skeleton.h"
+#include "tensor/ops.h"
 #include "support/expect.h"
 #include "support/temp_dir.h"
 
@@ -105,6 +106,47 @@ TEST(HumanMLText, MalformedLinesNameTheFile) {
   expect_error([] { parse_text_line("a#b#0x10#1", "t"); }, {"start"});
   expect_error([] { parse_text_file("\n  \n", "texts/e.txt"); }, {"texts/e.txt", "empty caption file"});
   expect_error([] { parse_text_file("a#b#0#0\nbroken\n", "texts/b.txt"); }, {"texts/b.txt:2", "malformed caption line"});
+}
+
+TEST(HumanMLText, TransitionFramesInAFifthField) {
+  const TextLine t = parse_text_line("a man jogs#a/DET man/NOUN jog/VERB#0.0#0.0#transition=0:25 110:130 ", "f");
+  EXPECT_EQ(t.transition, (std::vector<std::pair<int64_t, int64_t>>{{0, 25}, {110, 130}}));
+  EXPECT_TRUE(t.whole_clip());
+  EXPECT_TRUE(parse_text_line("x#x/X#0.0#0.0#transition=", "f").transition.empty());
+  EXPECT_TRUE(parse_text_line("x#x/X#0.0#0.0#extra", "f").transition.empty());  // not ours: ignored
+  expect_error([] { parse_text_line("x#x#0#0#transition=5:5", "texts/y.txt:2"); }, {"texts/y.txt:2", "from:to", "'5:5'"});
+  expect_error([] { parse_text_line("x#x#0#0#transition=3-9", "t"); }, {"0 <= from < to", "'3-9'"});
+  expect_error([] { parse_text_line("x#x#0#0#transition=-1:4", "t"); }, {"'-1:4'"});
+  expect_error([] { parse_text_line("x#x#0#0#transition=1:4x", "t"); }, {"'1:4x'"});
+}
+
+// An item's flags are its caption's transition frames that its crop holds, in the crop's frames.
+TEST(HumanMLDataset, TransitionFlagsFollowTheCrop) {
+  TempDir dir;
+  write_stats(dir.path);
+  write_clip(dir.path, "000001", 100);
+  write_text(dir.path / "texts" / "000001.txt",
+             "a man jogs#a/DET man/NOUN jog/VERB#1.005#4.505#transition=70:95\n"
+             "a man waves#a/DET man/NOUN wave/VERB#0.0#0.0#transition=0:12 88:100\n");
+  write_text(dir.path / "train.txt", "000001\n");
+  const HumanMLDataset ds(dir.path.string(), "train");
+  ASSERT_EQ(ds.size(), 2);  // the sub-clip [20, 90) and the whole clip
+  Generator rng(4);
+  for (int64_t i = 0; i < 2; ++i)
+    for (int k = 0; k < 40; ++k) {
+      const HumanMLDataset::Item it = ds.get(i, rng);
+      const bool sub = ds.length(i) == 70;
+      ASSERT_EQ(it.transition.numel(), 196);
+      for (int64_t f = 0; f < 196; ++f) {
+        const int64_t src = f < it.length ? source_frame(it.motion, f) : -1;
+        const bool want = f < it.length && (sub ? src >= 70 && src < 95 : src < 12 || src >= 88);
+        ASSERT_EQ(it.transition.data()[f], want ? 1.0f : 0.0f) << i << " frame " << f << " (clip frame " << src << ")";
+      }
+    }
+  const std::vector<int64_t> both = {0, 1};
+  const HumanMLDataset::Batch b = ds.sample_batch(both, rng);
+  ASSERT_EQ(b.transition.shape(), (Shape{2, 196}));
+  EXPECT_GT(sum(b.transition).item(), 0.0f);
 }
 
 TEST(HumanMLText, TokenPadding) {

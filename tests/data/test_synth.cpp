@@ -770,6 +770,10 @@ TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
     for (const std::string& t : text) {
       EXPECT_EQ(t.find(" and then "), std::string::npos) << t;
       EXPECT_NE(t.find("#0.0#0.0"), std::string::npos) << t << ": the whole clip";
+      // The neighbours and the cross-fades into them are its transition frames (trans_emb priors).
+      const std::string tr = "#transition=0:" + std::to_string(c.action_start + kSequentialBlend) + " " +
+                             std::to_string(c.action_end) + ":" + std::to_string(c.joints.size(0));
+      EXPECT_EQ(t.substr(t.size() - std::min(t.size(), tr.size())), tr) << t;
     }
   }
   opt.between = -1;
@@ -822,6 +826,9 @@ TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
       EXPECT_LE(ext, 20) << name;
       EXPECT_EQ(from_b, s - ext) << name;
       EXPECT_EQ(static_cast<int64_t>(std::trunc(std::stod(field(text[4], 3)) * kFps)), frames) << name;
+      // Each one's transition frames: the cross-fade and the other action's.
+      EXPECT_EQ(field(text[3], 4), "transition=" + std::to_string(s) + ":" + std::to_string(end_a)) << name;
+      EXPECT_EQ(field(text[4], 4), "transition=" + std::to_string(from_b) + ":" + std::to_string(s + kSequentialBlend)) << name;
       EXPECT_EQ(text[3].find(" and then "), std::string::npos) << text[3];
       EXPECT_EQ(text[4].find(" and then "), std::string::npos) << text[4];
       // The loader makes each a sub-clip item of its own caption (the features have frames − 1 rows).

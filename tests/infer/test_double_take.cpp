@@ -62,6 +62,17 @@ Tensor turning_in_place(int64_t T) {
   return out;
 }
 
+// "a person walks" for 80 frames, sampled plainly with o's steps, seed and guidance.
+std::vector<float> plain_sample(const nn::Mdm& model, const DoubleTakeOptions& o) {
+  infer::GenerateOptions g;
+  g.texts = {"a person walks"};
+  g.frames = {80};
+  g.steps = o.steps;
+  g.seed = o.seed;
+  g.guidance = o.guidance;
+  return infer::generate(model, g).features.to_vector();
+}
+
 class DoubleTake : public testing::TinyPriorSuite {
  protected:
   static DoubleTakeOptions options() {
@@ -328,16 +339,47 @@ TEST_F(DoubleTake, OneIntervalEqualsPlainSamplingAndTwoIntervalsWork) {
   const DoubleTakeOptions o = options();
   const data::MotionFile one = infer::double_take(*model_, {{"a person walks", 80}}, o);
   EXPECT_EQ(one.num_frames(), 80);
-  infer::GenerateOptions g;
-  g.texts = {"a person walks"};
-  g.frames = {80};
-  g.steps = o.steps;
-  g.seed = o.seed;
-  g.guidance = o.guidance;
-  EXPECT_EQ(infer::generate(*model_, g).features.to_vector(), one.features.to_vector());
+  EXPECT_EQ(plain_sample(*model_, o), one.features.to_vector());
   const data::MotionFile two = infer::double_take(*model_, {{"a person walks", 80}, {"a person runs", 70}}, o);
   EXPECT_EQ(two.num_frames(), 80 + 70 - 20);
   EXPECT_EQ(two.segment.back(), 1);
+}
+
+// A trans_emb model (DoubleTake's BABEL model) is told where the handshakes are in the first take.
+TEST_F(DoubleTake, ATransitionEmbeddingModelSeesTheHandshakesFlagged) {
+  const Tensor flags = infer::first_take_transition_flags({90, 70, 100, 75}, 20, 100);
+  ASSERT_EQ(flags.shape(), (Shape{4, 100}));
+  const std::vector<std::vector<std::pair<int, int>>> want = {{{70, 90}}, {{0, 20}, {50, 70}}, {{0, 20}, {80, 100}}, {{0, 20}}};
+  for (int i = 0; i < 4; ++i)
+    for (int f = 0; f < 100; ++f) {
+      bool in = false;
+      for (const auto& [a, b] : want[static_cast<size_t>(i)]) in = in || (f >= a && f < b);
+      ASSERT_EQ(flags.data()[i * 100 + f], in ? 1.0f : 0.0f) << "interval " << i << " frame " << f;
+    }
+  testing::expect_error([] { infer::first_take_transition_flags({30, 90}, 20, 100); }, {"interval 0 has 30 frames"});
+
+  const DoubleTakeOptions o = options();
+  Generator init(8);
+  auto flagged = nn::with_transition_embedding(*model_, init);
+  flagged->eval();
+  // Its new input columns are zero: the flags reach it and change nothing (but rounding: the input
+  // products sum over 267 features instead of 263, in other blocks; 1e-4 against values of order 1).
+  const std::vector<float> plain = infer::double_take(*model_, intervals(), o).features.to_vector();
+  EXPECT_LT(max_abs_diff(infer::double_take(*flagged, intervals(), o).features.to_vector(), plain), 1e-4f);
+  for (auto& [k, p] : flagged->named_parameters())
+    if (k == "input_process.poseEmbedding.weight")
+      for (int64_t r = 0; r < p.size(0); ++r)
+        for (int64_t j = 263; j < 267; ++j) p.data()[r * 267 + j] = 0.5f * static_cast<float>((r * 7 + j) % 5 - 2);
+  DoubleTakeOptions all = o;
+  all.max_rows = 0;
+  const std::vector<float> ref = infer::double_take(*flagged, intervals(), all).features.to_vector();
+  EXPECT_GT(max_abs_diff(ref, plain), 1e-2f);
+  for (int64_t rows : {1, 3}) {  // each chunk gets its rows' flags
+    all.max_rows = rows;
+    EXPECT_EQ(infer::double_take(*flagged, intervals(), all).features.to_vector(), ref) << "max_rows " << rows;
+  }
+  // One interval has no handshake: plain sampling, which flags nothing.
+  EXPECT_EQ(plain_sample(*flagged, o), infer::double_take(*flagged, {{"a person walks", 80}}, o).features.to_vector());
 }
 
 TEST_F(DoubleTake, BadRequests) {

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include "nn/mdm.h"
+#include "support/expect.h"
 #include "support/gradcheck.h"
 #include "tensor/ops.h"
 
@@ -113,6 +114,57 @@ TEST(Mdm, ShapeErrorsSayExpectedAndGot) {
   EXPECT_THROW(m.forward(in.x, IndexTensor(Shape{2}, {1, 5000}), in.text), Error);
   EXPECT_THROW(m.forward(in.x, in.t, Tensor::zeros(Shape{2, 4})), Error);
   EXPECT_THROW(m.forward(in.x, in.t, in.text, {1}), Error);
+}
+
+// trans_emb (DoubleTake's BABEL model): the keys and shapes of §1.4, the flag's gradient path, and
+// with_transition_embedding, whose copy equals its source whatever the flags until trained.
+TEST(Mdm, TransitionEmbeddingAddsAFlagPerFrame) {
+  Generator init(1);
+  nn::Mdm plain(tiny(), init);
+  plain.eval();
+  EXPECT_FALSE(plain.config.to_json().contains("trans_emb"));  // absent: files without it keep their bytes
+  Generator emb_init(5);
+  auto m = nn::with_transition_embedding(plain, emb_init);
+  m->eval();
+  ASSERT_TRUE(m->config.trans_emb);
+  EXPECT_EQ(m->config.to_json()["trans_emb"], true);
+  EXPECT_TRUE(nn::MdmConfig::from_json(m->config.to_json()).trans_emb);
+  std::map<std::string, Shape> shapes;
+  for (const auto& [k, v] : m->state_dict()) shapes[k] = v.shape();
+  EXPECT_EQ(shapes.at("emb_trans_or_not.weight"), (Shape{2, 4}));
+  EXPECT_EQ(shapes.at("input_process.poseEmbedding.weight"), (Shape{16, 7 + 4}));
+  EXPECT_EQ(shapes.size(), plain.state_dict().size() + 1);
+
+  Inputs in = inputs(2, 6);
+  Tensor flags = Tensor::zeros(Shape{2, 6});
+  for (int f : {0, 1, 2}) flags.data()[f] = 1.0f;  // row 0's first 3 frames
+  for (int f : {10, 11}) flags.data()[f] = 1.0f;   // row 1's last 2
+  const Tensor want = plain.forward(in.x, in.t, in.text);
+  EXPECT_EQ(m->forward(in.x, in.t, in.text, {}, {}, flags).to_vector(), want.to_vector());
+  EXPECT_EQ(m->forward(in.x, in.t, in.text).to_vector(), want.to_vector());  // undefined flags: all 0
+  // Once the new columns are non-zero, the flags change the output, and only through the flagged frames' inputs.
+  for (auto& [k, p] : m->named_parameters())
+    if (k == "input_process.poseEmbedding.weight")
+      for (int64_t r = 0; r < 16; ++r)
+        for (int64_t j = 7; j < 11; ++j) p.data()[r * 11 + j] = 0.1f * static_cast<float>((r + j) % 5 - 2);
+  const Tensor a = m->forward(in.x, in.t, in.text, {}, {}, flags), z = m->forward(in.x, in.t, in.text);
+  EXPECT_NE(a.to_vector(), z.to_vector());
+  // The flag's gradient reaches emb_trans_or_not's rows that were used.
+  m->zero_grad();
+  Tensor y = m->forward(in.x, in.t, in.text, {}, {}, flags);
+  sum(mul(y, y)).backward();
+  Tensor g;
+  for (const auto& [k, p] : m->named_parameters())
+    if (k == "emb_trans_or_not.weight") g = p.grad();
+  ASSERT_TRUE(g.defined());
+  double row1 = 0;
+  for (int j = 0; j < 4; ++j) row1 += std::abs(g.data()[4 + j]);
+  EXPECT_GT(row1, 0.0);
+  testing::expect_error([&] { m->forward(in.x, in.t, in.text, {}, {}, Tensor::zeros(Shape{2, 5})); },
+                        {"transition flags of shape [2, 6]", "[2, 5]"});
+  flags.data()[4] = 0.5f;
+  testing::expect_error([&] { m->forward(in.x, in.t, in.text, {}, {}, flags); }, {"0 or 1", "0.5"});
+  testing::expect_error([&] { nn::with_transition_embedding(*m, emb_init); }, {"already has a transition embedding"});
 }
 
 TEST(MdmConfig, JsonRoundTripAndValidation) {

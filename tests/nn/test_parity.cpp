@@ -156,6 +156,23 @@ void check_mdm(const h5::File& f, Generator& init) {
 
 TEST_F(Parity, Mdm) { check_mdm(file(), init_); }
 
+// DoubleTake's BABEL model (trans_emb): the frames' flags through emb_trans_or_not, appended to the features.
+TEST_F(Parity, MdmWithTransitionEmbedding) {
+  Case c(file(), "mdm_trans_emb");
+  const nn::MdmConfig cfg = nn::MdmConfig::from_json(c.config);
+  ASSERT_TRUE(cfg.trans_emb);
+  nn::Mdm m(cfg, init_);
+  Tensor x = c.input("x_t", true);
+  IndexTensor t = file().read_int64(c.path("inputs/t"));
+  Tensor text = c.input("text_embedding", true);
+  h5::ByteArray u = file().read_uint8(c.path("inputs/uncond"));
+  const Tensor flags = c.mask_input("transition");
+  c.check(m, [&] { return m.forward(x, t, text, u.values, {}, flags); }, {{"x_t", x}, {"text_embedding", text}});
+  // The flags matter: all 0 gives another output.
+  const Tensor zero = m.forward(x, t, text, u.values, {}, Tensor::zeros(flags.shape()));
+  EXPECT_GT(normwise_error(zero, c.output()), 1e-3);
+}
+
 // The bf16 inference path's gate (step 8): x0 within 1e-2 (normwise, max-relative as the fp32
 // checks) of PyTorch's fp32 output on the MDM and ComMDM fixtures, under a bf16 PrecisionScope with
 // autograd off. bf16 operands carry 2⁻⁸ relative rounding, so several layers of it land near 1e-3;

@@ -117,6 +117,29 @@ class MDM(torch.nn.Module):
         return out.reshape(nframes, bs, nj, nf).permute(1, 2, 3, 0)
 
 
+class TransEmbMDM(MDM):
+    """DoubleTake's BABEL model (spec 4.3, doubleTake_MDM with trans_emb): a per-frame 0/1 flag looked
+    up in Embedding(2, 4) and concatenated after each frame's features, so poseEmbedding takes F + 4."""
+    def __init__(self, c):
+        super().__init__(c)
+        d, f = c["latent_dim"], c["njoints"] * c["nfeats"]
+        self.input_process.poseEmbedding = torch.nn.Linear(f + 4, d)
+        self.emb_trans_or_not = torch.nn.Embedding(2, 4)
+
+    def forward(self, x, t, text, uncond, is_transition):  # is_transition (B, T) int64
+        bs, nj, nf, nframes = x.shape
+        emb = self.embed_timestep(t)
+        keep = (1.0 - uncond.float()).view(bs, 1)
+        emb = emb + self.embed_text(text * keep)
+        x = x.permute(3, 0, 1, 2).reshape(nframes, bs, nj * nf)
+        x = torch.cat((x, self.emb_trans_or_not(is_transition.t())), dim=2)  # (T, B, F + 4)
+        x = self.input_process.poseEmbedding(x)
+        xseq = self.sequence_pos_encoder(torch.cat((emb, x), axis=0))
+        out = self.seqTransEncoder(xseq)[1:]
+        out = self.output_process.poseFinal(out)
+        return out.reshape(nframes, bs, nj, nf).permute(1, 2, 3, 0)
+
+
 # ---- a PyTorch ComMDM written from the spec, section 5.2 --------------------------------------
 class MultiPersonBlock(torch.nn.Module):
     def __init__(self, c):
@@ -307,6 +330,25 @@ def main(path):
             put(g, f"p0_{step}", ps[0])
             put(g, f"p1_{step}", ps[1])
         g.attrs["steps"] = 10
+
+        # MDM with a transition embedding (last, with its own seed, so the cases above keep their values).
+        torch.manual_seed(11)
+        tcfg = dict(cfg, trans_emb=True)
+        tmdm = TransEmbMDM(tcfg)
+        flags = torch.zeros(Bm, T, dtype=torch.int64)
+        flags[0, :5] = 1
+        flags[1, 14:] = 1
+        flags[2, :3] = 1
+        flags[2, 17:] = 1
+        inputs = {"x_t": torch.randn(Bm, T, 263), "t": torch.tensor([4, 250, 998], dtype=torch.int64),
+                  "text_embedding": torch.randn(Bm, 48), "uncond": torch.tensor([0, 0, 1], dtype=torch.uint8),
+                  "transition": flags.to(torch.uint8)}
+
+        def fwd_trans(m, i):
+            x = i["x_t"].permute(0, 2, 1).unsqueeze(2)
+            return m(x, i["t"], i["text_embedding"], i["uncond"], i["transition"].long()).squeeze(2).permute(0, 2, 1)
+        run_case(f, "mdm_trans_emb", "MDM", tcfg, tmdm, inputs, fwd_trans,
+                 skip=("sequence_pos_encoder.pe", "embed_timestep.sequence_pos_encoder.pe"))
 
 
 if __name__ == "__main__":

@@ -157,6 +157,31 @@ TEST_F(TrainComMdm, CanonGainIsStoredChangesTheTargetAndMustMatchToResume) {
   testing::expect_error([&] { train::train_commdm(gained); }, {"canon_gain must be a positive number"});
 }
 
+// canon_l2 by hand, and --canon-weight: the first step's loss grows by exactly weight × that error.
+TEST_F(TrainComMdm, CanonWeightAddsTheCanonNumbersErrorAndMustMatchToResume) {
+  Tensor pred = Tensor::zeros(Shape{2, 3, 6}), target = Tensor::zeros(Shape{2, 3, 6});
+  pred.data()[0] = 1.0f, pred.data()[3] = 2.0f;  // row 0's canon: errors 1 and 2
+  pred.data()[4] = 9.0f, pred.data()[6] = 9.0f;  // beyond the 4 numbers, and frame 1: not counted
+  target.data()[18 + 1] = -3.0f;                 // row 1's canon: error 3
+  EXPECT_FLOAT_EQ(train::canon_l2(pred, target).item(), (1.0f + 4.0f + 9.0f) / 8.0f);
+  testing::expect_error([&] { train::canon_l2(pred, Tensor::zeros(Shape{2, 3, 5})); }, {"canon_l2", "[2, 3, 5]"});
+
+  train::ComMdmTrainOptions plain = options("w0.h5", 1), weighted = options("w1.h5", 1), heavy = options("w3.h5", 1);
+  weighted.canon_weight = 1.0, heavy.canon_weight = 3.0;
+  const double l0 = train::train_commdm(plain).loss, l1 = train::train_commdm(weighted).loss,
+               l3 = train::train_commdm(heavy).loss;
+  // The same first step (same weights, batches, noise and t): the added term is linear in the weight.
+  EXPECT_GT(l1, l0);
+  EXPECT_NEAR(l3 - l0, 3.0 * (l1 - l0), 1e-5 * l3);
+  EXPECT_EQ(nn::load_checkpoint(weighted.out).config.at("train_commdm").at("canon_weight"), 1.0);
+  EXPECT_FALSE(nn::load_checkpoint(plain.out).config.at("train_commdm").contains("canon_weight"));
+  train::ComMdmTrainOptions other = weighted;
+  other.steps = 2, other.resume = true, other.canon_weight = 0.0;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--canon-weight: the run used 1.0, this run asks for 0.0"});
+  weighted.canon_weight = -1.0, weighted.out = path("wneg.h5");
+  testing::expect_error([&] { train::train_commdm(weighted); }, {"--canon-weight must be >= 0", "-1"});
+}
+
 TEST_F(TrainComMdm, PrefixFramesAreOnlyScaledInTheForwardProcess) {
   // The keep mask covers the canon frame and the prefix: x_t there is √ᾱ_t·x0 exactly (§5.5).
   const int64_t T1 = 9, F = 4, prefix = 3;

@@ -269,6 +269,50 @@ TEST_F(TrainPrior, ContinueFromAPackedPrior) {
   testing::expect_error([&] { train::train_prior(from_ft); }, {"is a joint-control fine-tune", "left_wrist"});
 }
 
+// --trans-emb on a continued prior: the transition embedding is added (the step's loss unchanged
+// until it has trained), the captions' transition frames reach the loss, and the record says so.
+TEST_F(TrainPrior, ContinueWithATransitionEmbedding) {
+  train::PriorTrainOptions base = options("base.h5", 5);
+  train::train_prior(base);
+  // A copy of the corpus whose captions flag their first 12 frames as another action's.
+  fs::copy(path("data"), path("flagged"), fs::copy_options::recursive);
+  for (const auto& e : fs::directory_iterator(path("flagged") + "/texts")) {
+    std::ifstream in(e.path());
+    std::string out;
+    for (std::string line; std::getline(in, line);) out += line + "#transition=0:12\n";
+    in.close();
+    std::ofstream(e.path()) << out;
+  }
+  auto run = [&](const std::string& name, const std::string& data, bool trans_emb) {
+    train::PriorTrainOptions o = options(name, 9);
+    o.continue_from = base.out, o.data = data, o.trans_emb = trans_emb;
+    train::train_prior(o);
+    std::ifstream f(o.out + ".loss.csv");
+    std::vector<std::string> r;
+    for (std::string line; std::getline(f, line);) r.push_back(line);
+    return r;
+  };
+  const auto plain = run("plain.h5", path("data"), false), plain_flagged = run("plain_f.h5", path("flagged"), false);
+  const auto emb = run("emb.h5", path("data"), true), emb_flagged = run("emb_f.h5", path("flagged"), true);
+  EXPECT_EQ(plain, plain_flagged);  // a model without the embedding ignores the field
+  ASSERT_EQ(emb_flagged.size(), 5u);  // header + steps 6..9
+  EXPECT_EQ(emb[1], plain[1]);         // step 6: the added embedding's columns are zero, nothing changes
+  EXPECT_EQ(emb_flagged[1], emb[1]);
+  EXPECT_NE(emb_flagged[4], emb[4]);   // once they have trained, the flagged frames' inputs differ
+  nn::Checkpoint ck;
+  auto m = nn::load_mdm(path("emb_f.h5"), &ck);
+  EXPECT_TRUE(m->config.trans_emb);
+  EXPECT_EQ(ck.config.at("train").at("trans_emb_added"), true);
+  EXPECT_EQ(ck.step, 9);
+  train::PriorTrainOptions late = options("plain.h5", 12);
+  late.resume = true, late.trans_emb = true;
+  testing::expect_error([&] { train::train_prior(late); }, {"has no transition embedding", "cannot add one"});
+  train::PriorTrainOptions more = options("emb_f.h5", 11);  // a trans_emb run resumes with or without the flag
+  more.resume = true, more.data = path("flagged");
+  train::train_prior(more);
+  EXPECT_TRUE(nn::load_mdm(more.out)->config.trans_emb);
+}
+
 TEST_F(TrainPrior, CheckpointHoldsConfigVocabularyAndOptimizer) {
   train::PriorTrainOptions o = options("m.h5", 5);
   train::train_prior(o);
