@@ -100,7 +100,8 @@ TEST_F(Cli, PrecisionChoosesTheSamplersLinearLayers) {
 }
 
 // double-take and eval doubletake default to the built-in DoubleTake prior: the built-in prior's
-// architecture, text encoder and statistics, continued on two-action clips (other weights).
+// architecture, text encoder and statistics, continued on two-action clips (other weights), with
+// a transition embedding added.
 TEST_F(Cli, DoubleTakeDefaultsToTheBuiltInDoubleTakePrior) {
   const std::string models = std::string(PM_SOURCE_DIR) + "/data/models/";
   const auto prior = nn::load_mdm(models + "prior.h5"), dt = nn::load_mdm(models + "prior_doubletake.h5");
@@ -108,6 +109,9 @@ TEST_F(Cli, DoubleTakeDefaultsToTheBuiltInDoubleTakePrior) {
   // Everything but the training record: layers, widths, schedule, text encoder, Mean/Std, steps.
   ASSERT_TRUE(a.contains("normalization") && a.contains("text_encoder"));
   EXPECT_NE(a.at("train"), b.at("train"));
+  EXPECT_FALSE(a.contains("trans_emb"));
+  EXPECT_EQ(b.at("trans_emb"), true);
+  b.erase("trans_emb");
   for (nlohmann::json* j : {&a, &b}) j->erase("train");
   EXPECT_EQ(a, b);
   const nn::Checkpoint pc = nn::load_checkpoint(models + "prior.h5"), dc = nn::load_checkpoint(models + "prior_doubletake.h5");
