@@ -63,11 +63,10 @@ Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix) {
 Tensor canon_l2(const Tensor& pred, const Tensor& target) {
   PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape() && pred.size(1) >= 1 && pred.size(2) >= 4,
            "canon_l2: expected pred and target (B, 1+T, F >= 4) of one shape, got ", pred.shape(), " and ", target.shape());
-  const int64_t B = pred.size(0), T1 = pred.size(1), F = pred.size(2);
-  Tensor sel = Tensor::zeros(Shape{1, T1, F});
-  std::fill_n(sel.data(), 4, static_cast<float>(1.0 / (4.0 * static_cast<double>(B))));
-  const Tensor d = sub(pred, target);
-  return sum(mask_mul(mul(d, d), sel));
+  // Only the canon frame's 4 numbers: (B, 1, 4), not a mask over the whole motion.
+  auto canon = [](const Tensor& x) { return narrow(narrow(x, 1, 0, 1), 2, 0, 4); };
+  const Tensor d = sub(canon(pred), canon(target));
+  return mean(mul(d, d));
 }
 
 TrainResult train_commdm(const ComMdmTrainOptions& opt) {

@@ -283,8 +283,8 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     // Fine-tuning: the control features stay clean in x_t (√ᾱ_t·x0); the loss still covers all.
     Tensor x_t = diffusion.q_sample(b.batch.motion, b.t, b.noise, b.keep);
     Tensor text = model->encode_text(b.batch.texts);
-    Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text, {}, {},
-                                   model->config.trans_emb ? b.batch.transition : Tensor());
+    // The transition flags are only read by a trans_emb model.
+    Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text, {}, {}, b.batch.transition);
     Tensor loss = masked_l2(x0_hat, b.batch.motion, b.batch.mask);
     loss.backward();
     if (opt.grad_clip > 0) nn::clip_grad_norm(flat, opt.grad_clip);

@@ -109,7 +109,8 @@ std::string caption_lines(const std::vector<std::string>& captions, const std::v
       std::snprintf(times, sizeof times, "%.3f#%.3f", (static_cast<double>(r.from) + 0.1) / kFps,
                     (static_cast<double>(r.to) + 0.1) / kFps);
     std::string transition;
-    for (const auto& [a, b] : r.transition) transition += (transition.empty() ? "#transition=" : " ") + std::to_string(a) + ":" + std::to_string(b);
+    for (const auto& [a, b] : r.transition)
+      transition += (transition.empty() ? "#transition=" : " ") + std::to_string(a) + ":" + std::to_string(b);
     out += captions[i] + "#" + token_line(captions[i]) + "#" + times + transition + "\n";
   }
   return out;
