@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 
@@ -54,11 +55,33 @@ void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int
       if (!right) ++f.mistaken_for[classes[static_cast<size_t>(predicted[i])]];
     }
   }
+  m.right.resize(labels.size());
+  for (size_t i = 0; i < labels.size(); ++i) m.right[i] = predicted[i] == labels[i];
   m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
   m.accuracy_middle = middle ? static_cast<double>(middle_right) / static_cast<double>(middle) : 0.0;
 }
 
 }  // namespace
+
+PairedDifference paired_difference(const std::vector<int8_t>& method, const std::vector<int8_t>& baseline) {
+  PM_CHECK(method.size() == baseline.size() && !method.empty(), "paired_difference: expected two equal, non-empty "
+           "sets of intervals, got ", method.size(), " and ", baseline.size());
+  PairedDifference p;
+  p.count = static_cast<int64_t>(method.size());
+  const double n = static_cast<double>(p.count);
+  double sum = 0;
+  for (size_t i = 0; i < method.size(); ++i) sum += method[i] - baseline[i];
+  p.difference = sum / n;
+  if (p.count > 1) {
+    double ss = 0;
+    for (size_t i = 0; i < method.size(); ++i) {
+      const double d = (method[i] - baseline[i]) - p.difference;
+      ss += d * d;
+    }
+    p.half_width_95 = 1.96 * std::sqrt(ss / (n - 1) / n);
+  }
+  return p;
+}
 
 DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
                                           const DoubleTakeEvalOptions& opt) {
@@ -183,6 +206,7 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   }
   const MethodScores& naive = r.methods[0];
   const MethodScores& dt = r.methods[2];
+  for (const MethodScores& m : r.methods) r.vs_naive.push_back(paired_difference(m.right, naive.right));
   r.gates = {{"peak_jerk_vs_naive", dt.peak_jerk, 0.5 * naive.peak_jerk, false},
              {"accuracy_vs_naive", dt.intervals.accuracy, naive.intervals.accuracy - 0.05, true}};
   return r;
@@ -208,9 +232,15 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
   };
   nlohmann::json j = {{"settings", settings}, {"real", one(real)}, {"methods", nlohmann::json::array()},
                       {"gates", gates_json(gates)}};
-  for (const auto& m : methods) {
+  for (size_t i = 0; i < methods.size(); ++i) {
+    const MethodScores& m = methods[i];
     j["methods"].push_back(one(m));
     j["methods"].back()["intervals"]["middle_by_family"] = by_family(m);
+    j["methods"].back()["intervals"]["right"] = m.right;
+    if (i < vs_naive.size())
+      j["methods"].back()["intervals"]["vs_naive"] = {{"count", vs_naive[i].count},
+                                                      {"difference", vs_naive[i].difference},
+                                                      {"half_width_95", vs_naive[i].half_width_95}};
   }
   return j;
 }
@@ -232,6 +262,15 @@ std::string DoubleTakeEvalResult::table() const {
                 static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
                 static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
   t += b;
+  if (vs_naive.size() == methods.size() && methods.size() > 1) {
+    t += "accuracy against naive, paired by interval (95 % interval):";
+    for (size_t i = 1; i < methods.size(); ++i) {
+      std::snprintf(b, sizeof b, "%s %s %+.1f ± %.1f points", i > 1 ? "," : "", methods[i].method.c_str(),
+                    100 * vs_naive[i].difference, 100 * vs_naive[i].half_width_95);
+      t += b;
+    }
+    t += "\n";
+  }
   // Middle intervals by family, where any method misses one. Every method scores the same prompts,
   // so they share the families.
   std::string fam;

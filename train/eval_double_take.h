@@ -61,14 +61,26 @@ struct MethodScores {
     }
   };
   std::map<std::string, FamilyScore> middle_by_family;
+  std::vector<int8_t> right;  // per interval, in prompt order (sequence-major): 1 if the evaluator agrees
   int64_t transitions = 0;
   double peak_jerk = 0, area_under_jerk = 0, transition_skating = 0;  // transition means
   double seconds = 0;   // sampling wall time
 };
 
+// A method's accuracy minus a baseline's on the same intervals, with the half-width of its normal
+// 95 % interval from the paired per-interval differences (1.96 · sd / √n, sd with n − 1): the
+// methods score the same prompts, so pairing removes the prompts' own difficulty from the noise.
+struct PairedDifference {
+  int64_t count = 0;
+  double difference = 0, half_width_95 = 0;  // fractions (0.05 is 5 points)
+};
+PairedDifference paired_difference(const std::vector<int8_t>& method, const std::vector<int8_t>& baseline);
+
 struct DoubleTakeEvalResult {
   MethodScores real;  // prompts' own motions; transitions: random windows inside real clips
   std::vector<MethodScores> methods;  // naive, first_take, double_take
+  // Each method's accuracy against naive's, paired by interval (naive's own is 0 ± 0).
+  std::vector<PairedDifference> vs_naive;
   std::vector<Gate> gates;
   nlohmann::json settings;  // what the run used: sequences, intervals, handshake, blend, skip, soft mask, ...
   nlohmann::json to_json() const;

@@ -176,6 +176,21 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
     EXPECT_EQ(count, 2) << m.method;
     EXPECT_NEAR(static_cast<double>(right) / 2, m.accuracy_middle, 1e-12) << m.method;
   }
+  // Per-interval agreement, paired against naive: the difference is the accuracies' difference.
+  ASSERT_EQ(r.vs_naive.size(), 3u);
+  EXPECT_EQ(r.vs_naive[0].difference, 0.0);
+  EXPECT_EQ(r.vs_naive[0].half_width_95, 0.0);
+  for (size_t i = 0; i < 3; ++i) {
+    const auto& m = r.methods[i];
+    ASSERT_EQ(m.right.size(), 6u);
+    int64_t right = 0;
+    for (int8_t v : m.right) right += v;
+    EXPECT_NEAR(static_cast<double>(right) / 6, m.intervals.accuracy, 1e-12) << m.method;
+    EXPECT_EQ(r.vs_naive[i].count, 6);
+    EXPECT_NEAR(r.vs_naive[i].difference, m.intervals.accuracy - r.methods[0].intervals.accuracy, 1e-12);
+    EXPECT_EQ(r.to_json()["methods"][i]["intervals"]["right"].size(), 6u);
+  }
+  EXPECT_NE(r.table().find("paired by interval"), std::string::npos);
   EXPECT_NEAR(r.real.intervals.accuracy, (4 * r.real.accuracy_ends + 2 * r.real.accuracy_middle) / 6, 1e-12);
   EXPECT_EQ(r.real.intervals.count, 6);
   EXPECT_GT(r.real.transitions, 0);
@@ -208,6 +223,22 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   EXPECT_NE(p.methods[2].peak_jerk, r.methods[2].peak_jerk);
   o.intervals = 1;
   testing::expect_error([&] { train::evaluate_double_take(*model, ev, o); }, {"at least 2 intervals"});
+}
+
+TEST(PairedDifference, MeanAndNormalIntervalOfThePerIntervalDifferences) {
+  // Differences 0, 1, 0, 1: mean 0.5, sample variance 1/3, standard error sqrt(1/3 / 4).
+  const train::PairedDifference p = train::paired_difference({1, 1, 0, 1}, {1, 0, 0, 0});
+  EXPECT_EQ(p.count, 4);
+  EXPECT_DOUBLE_EQ(p.difference, 0.5);
+  EXPECT_NEAR(p.half_width_95, 1.96 * std::sqrt(1.0 / 12.0), 1e-12);
+  // Identical results: no difference and no spread.
+  const train::PairedDifference same = train::paired_difference({1, 0, 1}, {1, 0, 1});
+  EXPECT_EQ(same.difference, 0.0);
+  EXPECT_EQ(same.half_width_95, 0.0);
+  // A method losing where the baseline is right counts negative.
+  EXPECT_DOUBLE_EQ(train::paired_difference({0, 0}, {1, 0}).difference, -0.5);
+  testing::expect_error([] { train::paired_difference({1, 0}, {1}); }, {"two equal, non-empty", "2 and 1"});
+  testing::expect_error([] { train::paired_difference({}, {}); }, {"0 and 0"});
 }
 
 TEST_F(EvalPrior, BadOptionsFailClearly) {
