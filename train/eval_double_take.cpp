@@ -43,9 +43,11 @@ struct TransitionScores {
 void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int64_t>& labels, int64_t intervals,
                     const std::vector<std::string>& classes, MethodScores& m) {
   int64_t ends = 0, ends_right = 0, middle = 0, middle_right = 0;
+  m.right.resize(labels.size());
   for (size_t i = 0; i < labels.size(); ++i) {
     const int64_t k = static_cast<int64_t>(i) % intervals;
     const bool right = predicted[i] == labels[i];
+    m.right[i] = right;
     if (k == 0 || k == intervals - 1) {
       ++ends, ends_right += right;
     } else {
@@ -55,8 +57,6 @@ void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int
       if (!right) ++f.mistaken_for[classes[static_cast<size_t>(predicted[i])]];
     }
   }
-  m.right.resize(labels.size());
-  for (size_t i = 0; i < labels.size(); ++i) m.right[i] = predicted[i] == labels[i];
   m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
   m.accuracy_middle = middle ? static_cast<double>(middle_right) / static_cast<double>(middle) : 0.0;
 }
@@ -206,10 +206,14 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   }
   const MethodScores& naive = r.methods[0];
   const MethodScores& dt = r.methods[2];
-  for (const MethodScores& m : r.methods) r.vs_naive.push_back(paired_difference(m.right, naive.right));
   r.gates = {{"peak_jerk_vs_naive", dt.peak_jerk, 0.5 * naive.peak_jerk, false},
              {"accuracy_vs_naive", dt.intervals.accuracy, naive.intervals.accuracy - 0.05, true}};
   return r;
+}
+
+PairedDifference DoubleTakeEvalResult::vs_naive(size_t i) const {
+  PM_CHECK(i < methods.size(), "vs_naive: method ", i, " of ", methods.size());
+  return paired_difference(methods[i].right, methods[0].right);
 }
 
 nlohmann::json DoubleTakeEvalResult::to_json() const {
@@ -237,10 +241,9 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
     j["methods"].push_back(one(m));
     j["methods"].back()["intervals"]["middle_by_family"] = by_family(m);
     j["methods"].back()["intervals"]["right"] = m.right;
-    if (i < vs_naive.size())
-      j["methods"].back()["intervals"]["vs_naive"] = {{"count", vs_naive[i].count},
-                                                      {"difference", vs_naive[i].difference},
-                                                      {"half_width_95", vs_naive[i].half_width_95}};
+    const PairedDifference p = vs_naive(i);
+    j["methods"].back()["intervals"]["vs_naive"] = {
+        {"count", p.count}, {"difference", p.difference}, {"half_width_95", p.half_width_95}};
   }
   return j;
 }
@@ -262,11 +265,12 @@ std::string DoubleTakeEvalResult::table() const {
                 static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
                 static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
   t += b;
-  if (vs_naive.size() == methods.size() && methods.size() > 1) {
+  if (methods.size() > 1) {
     t += "accuracy against naive, paired by interval (95 % interval):";
     for (size_t i = 1; i < methods.size(); ++i) {
+      const PairedDifference p = vs_naive(i);
       std::snprintf(b, sizeof b, "%s %s %+.1f ± %.1f points", i > 1 ? "," : "", methods[i].method.c_str(),
-                    100 * vs_naive[i].difference, 100 * vs_naive[i].half_width_95);
+                    100 * p.difference, 100 * p.half_width_95);
       t += b;
     }
     t += "\n";

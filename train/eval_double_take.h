@@ -79,10 +79,10 @@ PairedDifference paired_difference(const std::vector<int8_t>& method, const std:
 struct DoubleTakeEvalResult {
   MethodScores real;  // prompts' own motions; transitions: random windows inside real clips
   std::vector<MethodScores> methods;  // naive, first_take, double_take
-  // Each method's accuracy against naive's, paired by interval (naive's own is 0 ± 0).
-  std::vector<PairedDifference> vs_naive;
   std::vector<Gate> gates;
   nlohmann::json settings;  // what the run used: sequences, intervals, handshake, blend, skip, soft mask, ...
+  // Method i's accuracy against naive's (methods[0]), paired by interval (naive's own is 0 ± 0).
+  PairedDifference vs_naive(size_t i) const;
   nlohmann::json to_json() const;
   std::string table() const;
 };

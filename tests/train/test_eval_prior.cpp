@@ -177,18 +177,18 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
     EXPECT_NEAR(static_cast<double>(right) / 2, m.accuracy_middle, 1e-12) << m.method;
   }
   // Per-interval agreement, paired against naive: the difference is the accuracies' difference.
-  ASSERT_EQ(r.vs_naive.size(), 3u);
-  EXPECT_EQ(r.vs_naive[0].difference, 0.0);
-  EXPECT_EQ(r.vs_naive[0].half_width_95, 0.0);
+  EXPECT_EQ(r.vs_naive(0).difference, 0.0);
+  EXPECT_EQ(r.vs_naive(0).half_width_95, 0.0);
   for (size_t i = 0; i < 3; ++i) {
     const auto& m = r.methods[i];
     ASSERT_EQ(m.right.size(), 6u);
     int64_t right = 0;
     for (int8_t v : m.right) right += v;
     EXPECT_NEAR(static_cast<double>(right) / 6, m.intervals.accuracy, 1e-12) << m.method;
-    EXPECT_EQ(r.vs_naive[i].count, 6);
-    EXPECT_NEAR(r.vs_naive[i].difference, m.intervals.accuracy - r.methods[0].intervals.accuracy, 1e-12);
+    EXPECT_EQ(r.vs_naive(i).count, 6);
+    EXPECT_NEAR(r.vs_naive(i).difference, m.intervals.accuracy - r.methods[0].intervals.accuracy, 1e-12);
     EXPECT_EQ(r.to_json()["methods"][i]["intervals"]["right"].size(), 6u);
+    EXPECT_EQ(r.to_json()["methods"][i]["intervals"]["vs_naive"]["difference"], r.vs_naive(i).difference);
   }
   EXPECT_NE(r.table().find("paired by interval"), std::string::npos);
   EXPECT_NEAR(r.real.intervals.accuracy, (4 * r.real.accuracy_ends + 2 * r.real.accuracy_middle) / 6, 1e-12);
