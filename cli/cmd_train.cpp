@@ -37,6 +37,13 @@ void add_train(CLI::App& app) {
   prior->add_flag("--trans-emb", o->trans_emb, "A transition embedding, as DoubleTake's BABEL model: each frame's flag "
                   "(1 on the frames of a caption's transition ranges, 1 on DoubleTake's handshakes) appended to its "
                   "features; with --continue-from it is added to the prior, its output unchanged until trained");
+  prior->add_option("--lambda-rcxyz", o->lambda_rcxyz, "Weight of the joint-position loss (the original's BABEL "
+                                                       "model: 1; HumanML3D's MDM: 0)")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  prior->add_option("--lambda-vel", o->lambda_vel, "Weight of the feature-velocity loss (BABEL model: 1)")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  prior->add_option("--lambda-fc", o->lambda_fc, "Weight of the foot-contact loss (BABEL model: 1)")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
   prior->add_option("--steps", o->steps, "Total training steps")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--batch", o->batch, "Batch size")->capture_default_str()->check(CLI::PositiveNumber);
   prior->add_option("--lr", o->lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);

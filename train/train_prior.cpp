@@ -1,6 +1,7 @@
 // The prior's training loop (see train_prior.h).
 #include "train/train_prior.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -10,7 +11,9 @@
 
 #include "data/humanml_dataset.h"
 #include "data/masks.h"
+#include "data/motion_repr.h"
 #include "infer/generate.h"
+#include "infer/joint_guidance.h"
 #include "nn/commdm.h"
 #include "nn/optim.h"
 #include "tensor/ops.h"
@@ -88,6 +91,49 @@ Tensor masked_l2(const Tensor& pred, const Tensor& target, const Tensor& mask) {
   return mean(mask_mul(per_row, w));
 }
 
+GeometricLosses geometric_losses(const Tensor& pred, const Tensor& target, const Tensor& mask, const Tensor& mean,
+                                 const Tensor& std) {
+  PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape() && pred.size(2) == data::kFeatures,
+           "geometric_losses: expected pred and target (B, T, ", data::kFeatures, ") of one shape, got ", pred.shape(),
+           " and ", target.shape());
+  const int64_t B = pred.size(0), T = pred.size(1), F = pred.size(2), J = data::kJoints;
+  PM_CHECK(T >= 2, "geometric_losses: expected at least 2 frames, got ", T);
+  PM_CHECK(mask.shape() == (Shape{B, T}), "geometric_losses: expected a mask of shape [", B, ", ", T, "], got ",
+           mask.shape());
+  PM_CHECK(mean.numel() == F && std.numel() == F, "geometric_losses: expected a mean and std of ", F, " values, got ",
+           mean.numel(), " and ", std.numel());
+  const Tensor m = mean.reshape(Shape{1, 1, F}), s = std.reshape(Shape{1, 1, F});
+  const Tensor joints = infer::recover_from_ric_graph(add(mul(pred, s), m));  // (B, T, 22, 3)
+  Tensor gt_joints;
+  {
+    NoGradGuard no_grad;
+    gt_joints = infer::recover_from_ric_graph(add(mul(target, s), m));
+  }
+  // The pairs (t, t + 1) count where frame t + 1 is valid (the original's mask[..., 1:]).
+  Tensor pair_mask = Tensor::empty(Shape{B, T - 1});
+  for (int64_t b = 0; b < B; ++b)
+    std::copy_n(mask.data() + b * T + 1, T - 1, pair_mask.data() + b * (T - 1));
+  GeometricLosses g;
+  g.rcxyz = masked_l2(joints.reshape(Shape{B, T, J * 3}), gt_joints.reshape(Shape{B, T, J * 3}), mask);
+  auto frame_diff = [&](const Tensor& x) { return sub(narrow(x, 1, 1, T - 1), narrow(x, 1, 0, T - 1)); };
+  g.vel = masked_l2(narrow(frame_diff(pred), 2, 0, F - 1), narrow(frame_diff(target), 2, 0, F - 1), pair_mask);
+  const IndexTensor feet(Shape{4}, std::vector<int64_t>{7, 10, 8, 11});
+  const Tensor pred_step = frame_diff(index_select(joints, 2, feet));  // (B, T - 1, 4, 3)
+  Tensor contact = Tensor::zeros(Shape{B, T - 1, 4, 1});
+  {
+    const Tensor gt_step = frame_diff(index_select(gt_joints, 2, feet));
+    const float* d = gt_step.data();
+    for (int64_t i = 0; i < B * (T - 1) * 4; ++i) {
+      const double n = std::sqrt(static_cast<double>(d[3 * i]) * d[3 * i] + static_cast<double>(d[3 * i + 1]) * d[3 * i + 1] +
+                                 static_cast<double>(d[3 * i + 2]) * d[3 * i + 2]);
+      contact.data()[i] = n <= 0.01 ? 1.0f : 0.0f;
+    }
+  }
+  g.fc = masked_l2(mask_mul(pred_step, contact).reshape(Shape{B, T - 1, 12}), Tensor::zeros(Shape{B, T - 1, 12}),
+                   pair_mask);
+  return g;
+}
+
 TrainResult train_prior(const PriorTrainOptions& opt) {
   const bool finetune = !opt.init_from.empty();
   const char* what = finetune ? "train control" : "train prior";
@@ -123,6 +169,12 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   const Precision precision = parse_precision(opt.precision);
   const TrainPrecisionScope precision_scope(precision);  // here, so a CPU without bf16 fails before any work
   if (precision != Precision::kFp32) settings["precision"] = opt.precision;  // absent: fp32
+  const bool geometric = opt.lambda_rcxyz != 0 || opt.lambda_vel != 0 || opt.lambda_fc != 0;
+  PM_CHECK(opt.lambda_rcxyz >= 0 && opt.lambda_vel >= 0 && opt.lambda_fc >= 0, what, ": the geometric loss weights "
+           "must be >= 0, got --lambda-rcxyz ", opt.lambda_rcxyz, " --lambda-vel ", opt.lambda_vel, " --lambda-fc ",
+           opt.lambda_fc);
+  if (geometric)  // absent: 0, the original's HumanML3D MDM
+    settings["lambda_rcxyz"] = opt.lambda_rcxyz, settings["lambda_vel"] = opt.lambda_vel, settings["lambda_fc"] = opt.lambda_fc;
   if (opt.resume) {
     model = nn::load_mdm(opt.out, &resumed);
     nn::attach_clip(*model, opt.clip);
@@ -148,6 +200,9 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
       settings["ema_start"] = stored.value("ema_start", int64_t{0});
     }
     if (stored.contains("continued_from")) settings["continued_from"] = stored["continued_from"];
+    for (const char* k : {"lambda_rcxyz", "lambda_vel", "lambda_fc"})
+      if (!stored.contains(k)) stored[k] = 0.0;
+    now["lambda_rcxyz"] = opt.lambda_rcxyz, now["lambda_vel"] = opt.lambda_vel, now["lambda_fc"] = opt.lambda_fc;
     check_resume_settings(what, opt.out, stored, now);
     PM_CHECK(!opt.trans_emb || model->config.trans_emb, what, ": ", opt.out, " has no transition embedding, and a "
              "resumed run cannot add one (start the run with --trans-emb)");
@@ -233,6 +288,15 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
   model->config.extra["train"]["data"] = opt.data;
   // The process the model was made with (a fine-tune keeps its prior's).
   const infer::GaussianDiffusion diffusion(infer::training_diffusion(*model));
+  // The geometric losses un-normalise with the model's own statistics (a fine-tune keeps its prior's).
+  Tensor norm_mean, norm_std;
+  if (geometric) {
+    PM_CHECK(model->config.input_feats() == data::kFeatures, what, ": the geometric losses need HumanML3D's ",
+             data::kFeatures, " features, the model has ", model->config.input_feats());
+    const nlohmann::json& n = model->config.extra.at("normalization");
+    norm_mean = Tensor::from_vector(Shape{data::kFeatures}, n.at("mean").get<std::vector<float>>());
+    norm_std = Tensor::from_vector(Shape{data::kFeatures}, n.at("std").get<std::vector<float>>());
+  }
   nn::FlatParameters flat = nn::flatten_parameters(*model);
   nn::AdamWOptions ao;
   ao.lr = opt.lr;
@@ -286,6 +350,12 @@ TrainResult train_prior(const PriorTrainOptions& opt) {
     // The transition flags are only read by a trans_emb model.
     Tensor x0_hat = model->forward(x_t, IndexTensor(Shape{opt.batch}, b.t), text, {}, {}, b.batch.transition);
     Tensor loss = masked_l2(x0_hat, b.batch.motion, b.batch.mask);
+    if (geometric) {
+      const GeometricLosses g = geometric_losses(x0_hat, b.batch.motion, b.batch.mask, norm_mean, norm_std);
+      loss = add(add(add(loss, mul(g.rcxyz, static_cast<float>(opt.lambda_rcxyz))),
+                     mul(g.vel, static_cast<float>(opt.lambda_vel))),
+                 mul(g.fc, static_cast<float>(opt.lambda_fc)));
+    }
     loss.backward();
     if (opt.grad_clip > 0) nn::clip_grad_norm(flat, opt.grad_clip);
     adam.step();

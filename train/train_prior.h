@@ -61,6 +61,10 @@ struct PriorTrainOptions {
   // and the live weights travel in the optimizer group as "live.<name>". A resumed run may switch
   // it on (the average starts from that step's weights, recorded as ema_start), not change or drop it.
   double ema = 0.0;
+  // The original's geometric losses (spec §2.2; its BABEL DoubleTake model used 1 for each,
+  // HumanML3D's MDM 0), added with these weights to the masked x0-MSE: geometric_losses below.
+  // Recorded when any is non-zero; resuming with others is refused.
+  double lambda_rcxyz = 0.0, lambda_vel = 0.0, lambda_fc = 0.0;
   // The linear layers' products (forward, input and weight gradients): "fp32" (exact, the default)
   // or "bf16" (AVX512-BF16, fp32 accumulation; master weights and AdamW stay fp32:
   // TrainPrecisionScope, tensor/ops/matmul.h). Recorded when bf16; resuming with the other is refused.
@@ -86,5 +90,20 @@ Tensor control_keep_mask(const PriorTrainOptions& opt, const std::vector<int64_t
 // The per-sample masked L2 of the original (masked_l2): Σ(x̂0 − x0)²·mask / (Σmask · F) for each
 // row, then the batch mean. pred, target (B, T, F); mask (B, T), 1 on valid frames.
 Tensor masked_l2(const Tensor& pred, const Tensor& target, const Tensor& mask);
+
+// The original's geometric losses (spec §2.2), each a masked_l2 and so a batch mean of per-row means:
+//   rcxyz  the 22 joints' positions recovered from the un-normalised x̂0 and x0
+//          (infer::recover_from_ric_graph), over valid frames;
+//   vel    frame-to-frame differences of the normalised features, the last feature dropped (as the
+//          original's [:, :-1]), over frames whose predecessor is valid too (mask[:, 1:]);
+//   fc     the ankles' and feet's (joints 7, 10, 8, 11) predicted displacement from frame t to t + 1
+//          where x0's moves at most 0.01 m, towards zero, over mask[:, 1:].
+// pred, target (B, T, 263) normalised; mask (B, T); mean, std (263) the normalisation. Only pred
+// gets gradients.
+struct GeometricLosses {
+  Tensor rcxyz, vel, fc;  // scalars
+};
+GeometricLosses geometric_losses(const Tensor& pred, const Tensor& target, const Tensor& mask, const Tensor& mean,
+                                 const Tensor& std);
 
 }  // namespace pm::train

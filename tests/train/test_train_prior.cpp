@@ -11,10 +11,14 @@
 #include "nn/checkpoint.h"
 #include "nn/commdm.h"
 #include "nn/mdm.h"
+#include "data/motion_repr.h"
 #include "support/expect.h"
+#include "support/gradcheck.h"
+#include "support/synthetic_motion.h"
 #include "support/temp_dir.h"
 #include "support/tiny_corpus.h"
 #include "tensor/kernels/gemm_bf16.h"
+#include "tensor/ops.h"
 #include "tensor/parallel.h"
 #include "train/train_prior.h"
 
@@ -311,6 +315,139 @@ TEST_F(TrainPrior, ContinueWithATransitionEmbedding) {
   more.resume = true, more.data = path("flagged");
   train::train_prior(more);
   EXPECT_TRUE(nn::load_mdm(more.out)->config.trans_emb);
+}
+
+// The geometric losses against loops over data::recover_from_ric's joints (double yaw; the graph's
+// float yaw differs by < 1e-4 m over 24 frames, so 1e-3 relative), rcxyz and vel zero on the target itself, and
+// their gradients against finite differences. Row 0's frames 10-15 stand still (the same frame,
+// no root velocity), so its feet are in contact there and fc has something to count; row 1 glides
+// below the contact threshold for a few frames, so the threshold itself is tested.
+class GeometricLossesTest : public ::testing::Test {
+ protected:
+  static constexpr int64_t B = 2, T = 24, F = 263;
+  void SetUp() override {
+    // Two windows of one synthetic motion, 7 frames apart.
+    Tensor raw = Tensor::empty(Shape{B, T, F});
+    const Tensor f = data::joints_to_features(testing::synthetic_motion(T + 8));
+    for (int64_t b = 0; b < B; ++b) std::copy_n(f.data() + 7 * b * F, T * F, raw.data() + b * T * F);
+    for (int64_t t = 10; t < 16; ++t) {
+      float* row = raw.data() + t * F;
+      std::copy_n(raw.data() + 10 * F, F, row);
+      row[0] = row[1] = row[2] = 0.0f;
+    }
+    // Row 1's frames 3-7 glide at 4 mm a frame (the same pose, root velocity (0.004, 0)): in contact
+    // by the 0.01 m rule, though moving.
+    for (int64_t t = 3; t < 8; ++t) {
+      float* row = raw.data() + (T + t) * F;
+      std::copy_n(raw.data() + (T + 3) * F, F, row);
+      row[0] = 0.0f, row[1] = 0.004f, row[2] = 0.0f;
+    }
+    Generator g(3);
+    mean_ = mul(Tensor::randn(Shape{F}, g), 0.1f);
+    std_ = add(Tensor::rand(Shape{F}, g), 0.5f);
+    target_ = div(sub(raw, mean_.reshape(Shape{1, 1, F})), std_.reshape(Shape{1, 1, F}));
+    pred_ = add(target_, mul(Tensor::randn(Shape{B, T, F}, g), 0.05f));
+    mask_ = Tensor::ones(Shape{B, T});
+    for (int64_t t = 18; t < T; ++t) mask_.data()[T + t] = 0.0f;  // row 1: 18 valid frames
+  }
+  Tensor unnormalised(const Tensor& x) const {
+    return add(mul(x, std_.reshape(Shape{1, 1, F})), mean_.reshape(Shape{1, 1, F}));
+  }
+  Tensor mean_, std_, target_, pred_, mask_;
+};
+
+TEST_F(GeometricLossesTest, MatchLoopReferencesAndVanishOnTheTarget) {
+  const train::GeometricLosses g = train::geometric_losses(pred_, target_, mask_, mean_, std_);
+  const Tensor jp = data::recover_from_ric(unnormalised(pred_)), jt = data::recover_from_ric(unnormalised(target_));
+  const int feet[4] = {7, 10, 8, 11};
+  double rcxyz = 0, vel = 0, fc = 0;
+  int64_t contacts = 0, gliding = 0;
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t valid = b == 0 ? T : 18;
+    double r = 0, v = 0, c = 0;
+    for (int64_t t = 0; t < valid; ++t)
+      for (int64_t k = 0; k < 66; ++k) {
+        const double d = jp.data()[(b * T + t) * 66 + k] - jt.data()[(b * T + t) * 66 + k];
+        r += d * d;
+      }
+    for (int64_t t = 1; t < valid; ++t) {
+      for (int64_t f = 0; f < F - 1; ++f) {
+        const auto at = [&](const Tensor& x, int64_t u) { return static_cast<double>(x.data()[(b * T + u) * F + f]); };
+        const double d = (at(pred_, t) - at(pred_, t - 1)) - (at(target_, t) - at(target_, t - 1));
+        v += d * d;
+      }
+      for (int j : feet) {
+        double gt = 0, pr = 0;
+        for (int a = 0; a < 3; ++a) {
+          const auto pos = [&](const Tensor& x, int64_t u) { return static_cast<double>(x.data()[((b * T + u) * 22 + j) * 3 + a]); };
+          const double dg = pos(jt, t) - pos(jt, t - 1), dp = pos(jp, t) - pos(jp, t - 1);
+          gt += dg * dg, pr += dp * dp;
+        }
+        if (std::sqrt(gt) <= 0.01) c += pr, ++contacts, gliding += gt > 1e-6;
+      }
+    }
+    rcxyz += r / (valid * 66.0) / B, vel += v / ((valid - 1) * (F - 1.0)) / B, fc += c / ((valid - 1) * 12.0) / B;
+  }
+  EXPECT_GE(contacts, 4 * 5);  // row 0's five still pairs, each foot joint
+  EXPECT_GE(gliding, 4 * 4);   // row 1's four gliding pairs
+  EXPECT_GT(fc, 0.0);
+  EXPECT_NEAR(g.rcxyz.item(), rcxyz, 1e-3 * rcxyz);
+  EXPECT_NEAR(g.vel.item(), vel, 1e-5 * vel);
+  EXPECT_NEAR(g.fc.item(), fc, 1e-3 * fc);
+  const train::GeometricLosses zero = train::geometric_losses(target_, target_, mask_, mean_, std_);
+  EXPECT_EQ(zero.rcxyz.item(), 0.0f);
+  EXPECT_EQ(zero.vel.item(), 0.0f);
+  // fc also counts the data's own glide: row 1's 4 pairs × 4 foot joints at 4 mm, over its 17
+  // pairs × 12 values, halved by the batch mean.
+  EXPECT_NEAR(zero.fc.item(), 16 * 0.004 * 0.004 / (17 * 12.0) / 2, 1e-3 * 16 * 0.004 * 0.004 / (17 * 12.0) / 2);
+  testing::expect_error([&] { train::geometric_losses(pred_, target_, Tensor::ones(Shape{B, T - 1}), mean_, std_); },
+                        {"mask of shape [2, 24]", "[2, 23]"});
+  testing::expect_error([&] { train::geometric_losses(narrow(pred_, 2, 0, 262), narrow(target_, 2, 0, 262), mask_, mean_, std_); },
+                        {"expected pred and target (B, T, 263)", "[2, 24, 262]"});
+}
+
+TEST_F(GeometricLossesTest, GradientsPassFiniteDifferences) {
+  // 14 frames keep the checks quick and hold 3 of row 0's still pairs. Each loss is a mean over
+  // thousands of values, so its gradients are ~1e-4: scaled by 1e4 to make the tolerances bite.
+  Tensor p = narrow(pred_, 1, 0, 14);
+  p.set_requires_grad(true);
+  const Tensor t = narrow(target_, 1, 0, 14), m = narrow(mask_, 1, 0, 14);
+  for (int which = 0; which < 3; ++which) {
+    testing::GradcheckOptions o;
+    o.eps = 1e-2f, o.rtol = 2e-2;
+    EXPECT_TRUE(testing::gradcheck(
+        [&](const std::vector<Tensor>& in) {
+          const train::GeometricLosses g = train::geometric_losses(in[0], t, m, mean_, std_);
+          return mul(which == 0 ? g.rcxyz : which == 1 ? g.vel : g.fc, 1e4f);
+        },
+        {p}, o))
+        << "loss " << which;
+  }
+}
+
+// --lambda-*: the geometric losses join the step's loss (a larger loss than the plain run's at step
+// 1, the same weights before it), are recorded, and resuming with other weights is refused.
+TEST_F(TrainPrior, GeometricLossesAreAddedRecordedAndCheckedOnResume) {
+  train::PriorTrainOptions plain = options("plain.h5", 1), geo = options("geo.h5", 1);
+  geo.lambda_rcxyz = geo.lambda_vel = geo.lambda_fc = 1.0;
+  const double l0 = train::train_prior(plain).loss, l1 = train::train_prior(geo).loss;
+  EXPECT_GT(l1, l0);
+  const nlohmann::json rec = nn::load_checkpoint(geo.out).config.at("train");
+  EXPECT_EQ(rec.at("lambda_rcxyz"), 1.0);
+  EXPECT_EQ(rec.at("lambda_fc"), 1.0);
+  EXPECT_FALSE(nn::load_checkpoint(plain.out).config.at("train").contains("lambda_vel"));
+  geo.steps = 3, geo.resume = true;
+  train::PriorTrainOptions other = geo;
+  other.lambda_vel = 0.5;
+  testing::expect_error([&] { train::train_prior(other); }, {"cannot resume", "--lambda-vel: the run used 1"});
+  plain.steps = 3, plain.resume = true;
+  train::PriorTrainOptions added = plain;
+  added.lambda_fc = 1.0;
+  testing::expect_error([&] { train::train_prior(added); }, {"cannot resume", "--lambda-fc: the run used 0"});
+  EXPECT_EQ(train::train_prior(geo).step, 3);
+  train::PriorTrainOptions negative = options("neg.h5", 1);
+  negative.lambda_rcxyz = -1;
+  testing::expect_error([&] { train::train_prior(negative); }, {"must be >= 0", "--lambda-rcxyz -1"});
 }
 
 TEST_F(TrainPrior, CheckpointHoldsConfigVocabularyAndOptimizer) {
