@@ -1,8 +1,8 @@
 // `priormdm eval prior`: the evaluator's scores of a prior on a corpus's test split (accuracy, FID,
 // diversity, multimodality, foot skating; real motions as the ceiling); `priormdm eval doubletake`:
 // naive concatenation, the first take and DoubleTake on the same packed test prompts; `priormdm
-// eval commdm`: ComMDM's prefix completion and text-to-two-person evidence. Each prints a table
-// and can write JSON.
+// eval commdm`: ComMDM's prefix completion and text-to-two-person evidence; `priormdm eval
+// pool-doubletake`: several doubletake draws pooled. Each prints a table and can write JSON.
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -131,6 +131,22 @@ void add_eval(CLI::App& app) {
       d->e.progress = std::move(progress);
       return train::evaluate_double_take(model, ev, d->e);
     });
+  });
+
+  struct PoolOpts {
+    std::vector<std::string> files;
+    std::string json;
+  };
+  auto po = std::make_shared<PoolOpts>();
+  auto* pool = eval->add_subcommand("pool-doubletake", "Pool several `eval doubletake --json` draws: each method's "
+                                                       "accuracy over all their intervals and its difference from "
+                                                       "naive's, paired by interval, with its 95 % interval");
+  pool->add_option("files", po->files, "eval doubletake JSON files")->required()->check(CLI::ExistingFile);
+  pool->add_option("--json", po->json, "Also write the pooled scores as JSON here");
+  pool->callback([po] {
+    const train::PooledDoubleTake r = train::pool_double_take(po->files);
+    std::printf("%s", r.table().c_str());
+    write_json(po->json, r.to_json());
   });
 
   struct CtlOpts {

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <functional>
 
 #include "data/humanml_dataset.h"
 #include "data/metrics.h"
@@ -59,6 +61,25 @@ void split_accuracy(const std::vector<int64_t>& predicted, const std::vector<int
   }
   m.accuracy_ends = ends ? static_cast<double>(ends_right) / static_cast<double>(ends) : 0.0;
   m.accuracy_middle = middle ? static_cast<double>(middle_right) / static_cast<double>(middle) : 0.0;
+}
+
+// "accuracy against naive, paired by interval (95 % interval): first_take -4.3 ± 3.8 points, ..."
+// for methods 1.. (naive is methods[0]); empty with naive alone.
+std::string vs_naive_line(const std::vector<std::string>& names, const std::function<PairedDifference(size_t)>& vs) {
+  if (names.size() < 2) return "";
+  std::string t = "accuracy against naive, paired by interval (95 % interval):";
+  for (size_t i = 1; i < names.size(); ++i) {
+    const PairedDifference p = vs(i);
+    char b[200];
+    std::snprintf(b, sizeof b, "%s %s %+.1f ± %.1f points", i > 1 ? "," : "", names[i].c_str(), 100 * p.difference,
+                  100 * p.half_width_95);
+    t += b;
+  }
+  return t + "\n";
+}
+
+nlohmann::json paired_json(const PairedDifference& p) {
+  return {{"count", p.count}, {"difference", p.difference}, {"half_width_95", p.half_width_95}};
 }
 
 }  // namespace
@@ -241,9 +262,7 @@ nlohmann::json DoubleTakeEvalResult::to_json() const {
     j["methods"].push_back(one(m));
     j["methods"].back()["intervals"]["middle_by_family"] = by_family(m);
     j["methods"].back()["intervals"]["right"] = m.right;
-    const PairedDifference p = vs_naive(i);
-    j["methods"].back()["intervals"]["vs_naive"] = {
-        {"count", p.count}, {"difference", p.difference}, {"half_width_95", p.half_width_95}};
+    j["methods"].back()["intervals"]["vs_naive"] = paired_json(vs_naive(i));
   }
   return j;
 }
@@ -265,16 +284,9 @@ std::string DoubleTakeEvalResult::table() const {
                 static_cast<long long>(methods.empty() ? 0 : methods[0].intervals.count),
                 static_cast<long long>(methods.empty() ? 0 : methods[0].transitions));
   t += b;
-  if (methods.size() > 1) {
-    t += "accuracy against naive, paired by interval (95 % interval):";
-    for (size_t i = 1; i < methods.size(); ++i) {
-      const PairedDifference p = vs_naive(i);
-      std::snprintf(b, sizeof b, "%s %s %+.1f ± %.1f points", i > 1 ? "," : "", methods[i].method.c_str(),
-                    100 * p.difference, 100 * p.half_width_95);
-      t += b;
-    }
-    t += "\n";
-  }
+  std::vector<std::string> names;
+  for (const auto& m : methods) names.push_back(m.method);
+  t += vs_naive_line(names, [&](size_t i) { return vs_naive(i); });
   // Middle intervals by family, where any method misses one. Every method scores the same prompts,
   // so they share the families.
   std::string fam;
@@ -304,6 +316,87 @@ std::string DoubleTakeEvalResult::table() const {
     t += "):\n" + fam;
   }
   return t + gates_table(gates);
+}
+
+double PooledDoubleTake::Method::accuracy() const {
+  int64_t n = 0;
+  for (int8_t r : right) n += r;
+  return right.empty() ? 0.0 : static_cast<double>(n) / static_cast<double>(right.size());
+}
+
+PairedDifference PooledDoubleTake::vs_naive(size_t i) const {
+  PM_CHECK(i < methods.size(), "vs_naive: method ", i, " of ", methods.size());
+  return paired_difference(methods[i].right, methods[0].right);
+}
+
+nlohmann::json PooledDoubleTake::to_json() const {
+  nlohmann::json j = {{"files", files}, {"methods", nlohmann::json::array()}};
+  for (size_t i = 0; i < methods.size(); ++i)
+    j["methods"].push_back({{"method", methods[i].method},
+                            {"intervals", {{"count", methods[i].right.size()}, {"accuracy", methods[i].accuracy()}}},
+                            {"vs_naive", paired_json(vs_naive(i))}});
+  return j;
+}
+
+std::string PooledDoubleTake::table() const {
+  char b[200];
+  std::snprintf(b, sizeof b, "%zu files, %zu intervals per method\n", files.size(),
+                methods.empty() ? size_t{0} : methods[0].right.size());
+  std::string t = b;
+  std::vector<std::string> names;
+  for (const auto& m : methods) {
+    std::snprintf(b, sizeof b, "%-14s accuracy %5.1f %%\n", m.method.c_str(), 100 * m.accuracy());
+    t += b;
+    names.push_back(m.method);
+  }
+  return t + vs_naive_line(names, [&](size_t i) { return vs_naive(i); });
+}
+
+PooledDoubleTake pool_double_take(const std::vector<std::string>& json_files) {
+  PM_CHECK(!json_files.empty(), "pool-doubletake: expected at least one eval doubletake --json file");
+  PooledDoubleTake pool;
+  for (const std::string& path : json_files) {
+    std::ifstream f(path);
+    PM_CHECK(f.good(), "pool-doubletake: cannot open ", path);
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(f);
+    } catch (const std::exception& e) {
+      throw Error(path + ": not valid JSON: " + e.what());
+    }
+    PM_CHECK(j.is_object() && j.contains("methods") && j["methods"].is_array() && !j["methods"].empty(), path,
+             ": expected the \"methods\" list of `priormdm eval doubletake --json`");
+    const nlohmann::json& ms = j["methods"];
+    if (pool.methods.empty()) {
+      for (const auto& m : ms) {
+        PM_CHECK(m.contains("method") && m["method"].is_string(), path, ": a method without a name");
+        pool.methods.push_back({m["method"].get<std::string>(), {}});
+      }
+      PM_CHECK(pool.methods[0].method == "naive", path, ": expected naive as the first method, found ",
+               pool.methods[0].method);
+    }
+    PM_CHECK(ms.size() == pool.methods.size(), path, ": expected ", pool.methods.size(), " methods as in ",
+             json_files[0], ", found ", ms.size());
+    for (size_t i = 0; i < ms.size(); ++i) {
+      const nlohmann::json& m = ms[i];
+      const std::string name = m.value("method", std::string());
+      PM_CHECK(name == pool.methods[i].method, path, ": expected method ", i, " to be ", pool.methods[i].method,
+               " as in ", json_files[0], ", found '", name, "'");
+      PM_CHECK(m.contains("intervals") && m["intervals"].contains("right") && m["intervals"]["right"].is_array(),
+               path, ": method ", name, " has no per-interval \"right\" list (eval doubletake writes it since "
+               "commit 67eeb29; rerun the draw)");
+      const nlohmann::json& r = m["intervals"]["right"];
+      PM_CHECK(r.size() == ms[0]["intervals"]["right"].size(), path, ": method ", name, " has ", r.size(),
+               " intervals, naive ", ms[0]["intervals"]["right"].size());
+      for (const auto& v : r) {
+        PM_CHECK(v.is_number_integer() && (v.get<int>() == 0 || v.get<int>() == 1), path, ": method ", name,
+                 ": expected 0 or 1 per interval, found ", v.dump());
+        pool.methods[i].right.push_back(static_cast<int8_t>(v.get<int>()));
+      }
+    }
+    pool.files.push_back(path);
+  }
+  return pool;
 }
 
 }  // namespace pm::train

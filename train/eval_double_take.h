@@ -90,4 +90,22 @@ struct DoubleTakeEvalResult {
 DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
                                           const DoubleTakeEvalOptions& opt);
 
+// `priormdm eval pool-doubletake`: several draws' `--json` files pooled into one larger draw. Each
+// method's intervals are concatenated across the files, in the files' order, and its accuracy and
+// paired difference from naive's (paired_difference) come from all of them. Every file must hold
+// the same methods, naive first, with their per-interval `right` lists.
+struct PooledDoubleTake {
+  struct Method {
+    std::string method;
+    std::vector<int8_t> right;
+    double accuracy() const;
+  };
+  std::vector<std::string> files;
+  std::vector<Method> methods;  // naive first
+  PairedDifference vs_naive(size_t i) const;
+  nlohmann::json to_json() const;
+  std::string table() const;
+};
+PooledDoubleTake pool_double_take(const std::vector<std::string>& json_files);
+
 }  // namespace pm::train

@@ -149,6 +149,22 @@ TEST_F(Cli, GeneratePlantsFeetByDefault) {
   EXPECT_FALSE(fs::exists(path("bad.h5")));
 }
 
+TEST_F(Cli, PoolDoubleTakeReproducesTheReadmesPooledLoss) {
+  // The README's pooled DoubleTake accuracy comes from these five committed draws.
+  const std::string eval = std::string(PM_SOURCE_DIR) + "/docs/eval/doubletake_trans_emb_step19400_";
+  std::string files;
+  for (const char* d : {"seed0", "seed1", "seed2", "seed3_sequences8", "seed4_sequences8"})
+    files += " " + eval + d + ".json";
+  std::string out;
+  ASSERT_EQ(run("eval pool-doubletake" + files + " --json " + path("pool.json"), out), 0) << out;
+  EXPECT_NE(out.find("5 files, 704 intervals per method"), std::string::npos) << out;
+  EXPECT_NE(out.find("double_take -5.8 ± 2.3 points"), std::string::npos) << out;
+  std::ifstream f(path("pool.json"));
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_EQ(j["methods"][2]["intervals"]["count"], 704);
+  EXPECT_NE(run("eval pool-doubletake " + path("none.json"), out), 0);
+}
+
 TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {
   std::string out;
   EXPECT_NE(run("double-take --model " + path("none.h5") + " --text walk --out " + path("o.h5"), out), 0);

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 
 #include "data/humanml_dataset.h"
 #include "data/motion_file.h"
@@ -239,6 +240,48 @@ TEST(PairedDifference, MeanAndNormalIntervalOfThePerIntervalDifferences) {
   EXPECT_DOUBLE_EQ(train::paired_difference({0, 0}, {1, 0}).difference, -0.5);
   testing::expect_error([] { train::paired_difference({1, 0}, {1}); }, {"two equal, non-empty", "2 and 1"});
   testing::expect_error([] { train::paired_difference({}, {}); }, {"0 and 0"});
+}
+
+TEST(PoolDoubleTake, ConcatenatesTheDrawsIntervalsAndPairsThemWithNaives) {
+  testing::TempDir dir;
+  auto draw = [&](const std::string& name, const std::vector<std::vector<int>>& right) {
+    nlohmann::json j = {{"methods", nlohmann::json::array()}};
+    const char* names[] = {"naive", "first_take", "double_take"};
+    for (size_t i = 0; i < right.size(); ++i)
+      j["methods"].push_back({{"method", names[i]}, {"intervals", {{"right", right[i]}}}});
+    std::ofstream(dir.file(name)) << j.dump();
+    return dir.file(name);
+  };
+  const std::string a = draw("a.json", {{1, 1, 0}, {1, 0, 0}, {0, 1, 0}});
+  const std::string b = draw("b.json", {{1, 0}, {1, 1}, {0, 0}});
+  const train::PooledDoubleTake p = train::pool_double_take({a, b});
+  ASSERT_EQ(p.methods.size(), 3u);
+  EXPECT_EQ(p.methods[2].right, (std::vector<int8_t>{0, 1, 0, 0, 0}));
+  EXPECT_DOUBLE_EQ(p.methods[0].accuracy(), 0.6);
+  EXPECT_DOUBLE_EQ(p.methods[1].accuracy(), 0.6);
+  // double_take - naive per interval: -1, 0, 0, -1, 0: mean -0.4, sample variance 0.3.
+  const train::PairedDifference d = p.vs_naive(2);
+  EXPECT_EQ(d.count, 5);
+  EXPECT_DOUBLE_EQ(d.difference, -0.4);
+  EXPECT_NEAR(d.half_width_95, 1.96 * std::sqrt(0.3 / 5), 1e-12);
+  EXPECT_NE(p.table().find("double_take -40.0 ± 48.0 points"), std::string::npos) << p.table();
+  EXPECT_DOUBLE_EQ(p.to_json()["methods"][2]["vs_naive"]["difference"].get<double>(), -0.4);
+  // One file pools to itself.
+  EXPECT_EQ(train::pool_double_take({a}).methods[1].right, (std::vector<int8_t>{1, 0, 0}));
+
+  // Files that cannot be pooled say which and why.
+  const std::string two = draw("two.json", {{1}, {0}});
+  testing::expect_error([&] { train::pool_double_take({a, two}); }, {"two.json", "expected 3 methods", "found 2"});
+  nlohmann::json old = {{"methods", {{{"method", "naive"}, {"intervals", {{"accuracy", 0.5}}}}}}};
+  std::ofstream(dir.file("old.json")) << old.dump();
+  testing::expect_error([&] { train::pool_double_take({dir.file("old.json")}); },
+                        {"old.json", "naive has no per-interval \"right\" list", "rerun"});
+  std::ofstream(dir.file("bad.json")) << "{\"methods\": [";
+  testing::expect_error([&] { train::pool_double_take({dir.file("bad.json")}); }, {"bad.json", "not valid JSON"});
+  const std::string wrong = draw("wrong.json", {{1, 2}, {0, 0}, {0, 0}});
+  testing::expect_error([&] { train::pool_double_take({wrong}); }, {"expected 0 or 1 per interval, found 2"});
+  testing::expect_error([&] { train::pool_double_take({dir.file("none.json")}); }, {"cannot open", "none.json"});
+  testing::expect_error([] { train::pool_double_take({}); }, {"at least one"});
 }
 
 TEST_F(EvalPrior, BadOptionsFailClearly) {
