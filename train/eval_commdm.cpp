@@ -236,7 +236,8 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
         std::memcpy(canon.data() + (p * S + s) * nn::ComMdm::kCanon, ds.canon_frame(q, p).data(),
                     sizeof(float) * nn::ComMdm::kCanon);
     }
-    InteractionRow corpus{"corpus"};
+    InteractionRow corpus;
+    corpus.method = "corpus";
     auto score = [&](const std::vector<SceneStats>& scenes, InteractionRow& row) {
       int64_t contact_families = 0;
       for (const auto& fam : r.families) {
@@ -247,8 +248,12 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
         double curve = 0;
         for (size_t t = 0; t < f.distance.size(); ++t) curve += std::abs(g.distance[t] - f.distance[t]);
         const double nf = static_cast<double>(r.families.size());
-        row.distance += std::accumulate(g.distance.begin(), g.distance.end(), 0.0) / static_cast<double>(g.distance.size()) / nf;
         row.distance_err += curve / static_cast<double>(f.distance.size()) / nf;
+        const double mean_distance = std::accumulate(g.distance.begin(), g.distance.end(), 0.0) /
+                                     static_cast<double>(g.distance.size());
+        row.by_family[fam] = {g.distance.front(), mean_distance, curve / static_cast<double>(f.distance.size()),
+                              g.facing, hands_meet(fam) ? g.contact : 0.0, g.overlap};
+        row.distance += mean_distance / nf;
         row.facing += g.facing / nf, row.facing_err += std::abs(g.facing - f.facing) / nf;
         row.overlap += g.overlap / nf, row.overlap_err += std::abs(g.overlap - f.overlap) / nf;
         if (hands_meet(fam)) {
@@ -272,7 +277,8 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
       if (!block) o.canon = canon;
       const data::MotionFile mf = infer::multi_person_text(*text_model, prompts, o);
       done += per_run;
-      InteractionRow row{name};
+      InteractionRow row;
+      row.method = name;
       score(scene_stats(mf, opt.contact_m), row);
       row.seconds = since(t0);
       r.text.push_back(row);
@@ -302,10 +308,16 @@ nlohmann::json ComMdmEvalResult::to_json() const {
     j["prefix"].push_back({{"method", p.method}, {"seconds", p.mpjpe.seconds}, {"global", p.mpjpe.global},
                            {"root", p.mpjpe.root}, {"no_root", p.mpjpe.no_root}, {"wall_s", p.seconds}});
   j["families"] = families;
-  for (const auto& t : text)
+  for (const auto& t : text) {
+    nlohmann::json fam = nlohmann::json::object();
+    for (const auto& [name, f] : t.by_family)
+      fam[name] = {{"start_distance", f.start_distance}, {"distance", f.distance}, {"distance_err", f.distance_err},
+                   {"facing", f.facing}, {"contact", f.contact}, {"overlap", f.overlap}};
     j["text"].push_back({{"method", t.method}, {"distance", t.distance}, {"facing", t.facing}, {"contact", t.contact},
                          {"overlap", t.overlap}, {"distance_err", t.distance_err}, {"facing_err", t.facing_err},
-                         {"contact_err", t.contact_err}, {"overlap_err", t.overlap_err}, {"wall_s", t.seconds}});
+                         {"contact_err", t.contact_err}, {"overlap_err", t.overlap_err}, {"by_family", fam},
+                         {"wall_s", t.seconds}});
+  }
   j["gates"] = gates_json(gates);
   return j;
 }
@@ -335,6 +347,19 @@ std::string ComMdmEvalResult::table() const {
                     x.distance, x.distance_err, x.facing, x.facing_err, x.contact, x.contact_err, x.overlap,
                     x.overlap_err);
       t += b;
+    }
+    t += "by family: start / mean distance m (error), facing; for each method in the order above\n";
+    for (const auto& fam : families) {
+      std::snprintf(b, sizeof b, "  %-18s", fam.c_str());
+      t += b;
+      for (const auto& x : text) {
+        const auto it = x.by_family.find(fam);
+        if (it == x.by_family.end()) continue;
+        const InteractionRow::Family& f = it->second;
+        std::snprintf(b, sizeof b, "  %.2f / %.2f (%.2f) %+.2f", f.start_distance, f.distance, f.distance_err, f.facing);
+        t += b;
+      }
+      t += "\n";
     }
   }
   return t + gates_table(gates);

@@ -27,6 +27,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -66,6 +67,12 @@ struct InteractionRow {
   double distance = 0, facing = 0, contact = 0, overlap = 0;
   // Errors against the corpus (0 for the corpus row).
   double distance_err = 0, facing_err = 0, contact_err = 0, overlap_err = 0;
+  // Each family's own means (distance: over the frames; contact: where hands meet, else 0), to see
+  // which interactions a method gets wrong.
+  struct Family {
+    double start_distance = 0, distance = 0, distance_err = 0, facing = 0, contact = 0, overlap = 0;
+  };
+  std::map<std::string, Family> by_family;
   double seconds = 0;
 };
 

@@ -81,10 +81,28 @@ TEST_F(TwoPersonCli, TrainSampleCompleteAndEvaluate) {
   ASSERT_EQ(j.at("text").size(), 3u);    // corpus, commdm, no_block
   EXPECT_EQ(j.at("gates").size(), 5u);
   // The text gates must beat the no-block baseline's error, or tie it where that error is 0.
-  for (const auto& g : j.at("gates"))
-    if (g.at("name").get<std::string>().find("_err") != std::string::npos)
+  for (const auto& g : j.at("gates")) {
+    if (g.at("name").get<std::string>().find("_err") != std::string::npos) {
       EXPECT_EQ(g.at("strict").get<bool>(), g.at("limit").get<double>() > 0.0) << g.dump();
+    }
+  }
   for (const auto& row : j.at("prefix")) EXPECT_GT(row.at("global").at(2).get<double>(), 0.0);
+  // Each text row's family breakdown: every family, and the row's values are their means.
+  for (const auto& row : j.at("text")) {
+    const nlohmann::json& fam = row.at("by_family");
+    ASSERT_EQ(fam.size(), j.at("families").size()) << row.dump();
+    double distance = 0, distance_err = 0, facing = 0;
+    for (const auto& [name, f] : fam.items()) {
+      distance += f.at("distance").get<double>() / static_cast<double>(fam.size());
+      distance_err += f.at("distance_err").get<double>() / static_cast<double>(fam.size());
+      facing += f.at("facing").get<double>() / static_cast<double>(fam.size());
+      EXPECT_GE(f.at("start_distance").get<double>(), 0.0);
+    }
+    EXPECT_NEAR(distance, row.at("distance").get<double>(), 1e-9);
+    EXPECT_NEAR(distance_err, row.at("distance_err").get<double>(), 1e-9);
+    EXPECT_NEAR(facing, row.at("facing").get<double>(), 1e-9);
+  }
+  EXPECT_NE(out.find("by family"), std::string::npos) << out;
 
   // Errors: a text prompt for a prefix block, a single-person file as a prefix, a block mismatch on resume.
   EXPECT_NE(run("two-person --model " + path("prefix.h5") + " --text hi --out " + path("x.h5"), out), 0);
