@@ -122,6 +122,55 @@ FamilyStats family_mean(const std::vector<SceneStats>& scenes) {
   return f;
 }
 
+// See CanonRecoveryRow. ds: the corpus in the model's space (canon frames without the gain).
+std::vector<CanonRecoveryRow> canon_recovery(const nn::ComMdm& model, const data::TwoPersonDataset& ds,
+                                             const std::map<std::string, std::vector<int64_t>>& seqs, int64_t frames,
+                                             uint64_t seed) {
+  std::vector<std::pair<int64_t, int64_t>> at;
+  std::vector<std::string> texts;
+  for (const auto& [fam, qs] : seqs)
+    for (int64_t q : qs)
+      if (!ds.captions(q).empty() && ds.sequence_length(q) >= frames) at.emplace_back(q, 0), texts.push_back(ds.captions(q)[0]);
+  if (at.empty()) return {};
+  const int64_t S = static_cast<int64_t>(at.size()), K = nn::ComMdm::kCanon;
+  const float gain = model.com_config.canon_gain;
+  Tensor z = stack_windows(ds, at, frames).z;  // (2S, 1+T, F): person 0's scenes, then person 1's
+  nn::scale_canon(z, gain);
+  const Tensor clean[2] = {narrow(z, 0, 0, S).clone(), narrow(z, 0, S, S).clone()};
+  const infer::GaussianDiffusion diffusion(infer::training_diffusion(model));
+  NoGradGuard no_grad;
+  const Tensor text = model.encode_text(texts), words = model.bag_of_words(texts);
+  std::vector<CanonRecoveryRow> rows;
+  for (const int64_t t : {0, 20, 100, 300, 500, 700, 900, 999}) {
+    if (t >= diffusion.num_steps()) continue;
+    Generator g(seed ^ 0xCA70ull);  // the same noise at every t
+    Tensor x_t[2];
+    for (int p = 0; p < 2; ++p) {
+      Tensor noise = Tensor::empty(clean[p].shape());
+      g.normal(noise.data(), noise.numel());
+      x_t[p] = diffusion.q_sample(clean[p], std::vector<int64_t>(static_cast<size_t>(S), t), noise);
+    }
+    const IndexTensor tt(Shape{S}, std::vector<int64_t>(static_cast<size_t>(S), diffusion.model_timestep(t)));
+    CanonRecoveryRow row;
+    row.t = t;
+    const double scale = 10.0 / gain, root = std::sqrt(diffusion.alpha_bar(t)), n = 2.0 * S * K;
+    for (int p = 0; p < 2; ++p) {
+      const std::vector<std::vector<int64_t>> roles = {std::vector<int64_t>(static_cast<size_t>(S), p == 0 ? 0 : 1),
+                                                       std::vector<int64_t>(static_cast<size_t>(S), p == 0 ? 1 : 0)};
+      const Tensor x0 = model.forward_persons({x_t[p], x_t[1 - p]}, tt, text, {}, {0}, roles, words)[0];
+      for (int64_t s = 0; s < S; ++s)
+        for (int64_t k = 0; k < K; ++k) {
+          const int64_t i = s * x0.size(1) * x0.size(2) + k;
+          const double truth = clean[p].data()[i];
+          row.block_err += std::abs(x0.data()[i] - truth) * scale / n;
+          row.copy_err += std::abs(x_t[p].data()[i] / root - truth) * scale / n;
+        }
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
 }  // namespace
 
 ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
@@ -226,6 +275,7 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
       const Windows w = stack_windows(ds, at, opt.text_frames);
       ref[fam] = family_mean(scene_stats(data::persons_to_motion_file(w.z, 2, ds.mean(), ds.std_dev(), {}), opt.contact_m));
     }
+    r.canon_recovery = canon_recovery(*text_model, ds, seqs, opt.text_frames, opt.seed);
     // The no-block baseline's placement: the canon frames of a random corpus scene of the family.
     Generator pick(opt.seed ^ 0x5EEDull);
     Tensor canon = Tensor::empty(Shape{2 * S, nn::ComMdm::kCanon});
@@ -308,6 +358,8 @@ nlohmann::json ComMdmEvalResult::to_json() const {
     j["prefix"].push_back({{"method", p.method}, {"seconds", p.mpjpe.seconds}, {"global", p.mpjpe.global},
                            {"root", p.mpjpe.root}, {"no_root", p.mpjpe.no_root}, {"wall_s", p.seconds}});
   j["families"] = families;
+  for (const auto& c : canon_recovery)
+    j["canon_recovery"].push_back({{"t", c.t}, {"block_err", c.block_err}, {"copy_err", c.copy_err}});
   for (const auto& t : text) {
     nlohmann::json fam = nlohmann::json::object();
     for (const auto& [name, f] : t.by_family)
@@ -347,6 +399,14 @@ std::string ComMdmEvalResult::table() const {
                     x.distance, x.distance_err, x.facing, x.facing_err, x.contact, x.contact_err, x.overlap,
                     x.overlap_err);
       t += b;
+    }
+    if (!canon_recovery.empty()) {
+      t += "canon recovery (corpus scenes noised at step t; mean abs error of the 4 canon numbers, decoded):\n"
+           "  t     block   x_t/sqrt(alpha_bar)\n";
+      for (const auto& c : canon_recovery) {
+        std::snprintf(b, sizeof b, "  %-4lld  %.3f   %.4g\n", static_cast<long long>(c.t), c.block_err, c.copy_err);
+        t += b;
+      }
     }
     t += "by family: start / mean distance m (error), facing; for each method in the order above\n";
     for (const auto& fam : families) {

@@ -22,6 +22,8 @@
 // of the family's mean curves). Methods: the text ComMDM, and the frozen priors without the block,
 // whose persons are placed with the canon frames of random corpus sequences of the family (the
 // priors cannot place anyone; without it both would stand on one spot).
+// Also for the text block: how well it recovers the corpus's canon frames from noisy ones, by
+// noise level (CanonRecoveryRow), and every statistic by family.
 // Gates (issue 7): commdm's global MPJPE at 3 s below both baselines; the text block's error below
 // the no-block one for every statistic.
 #pragma once
@@ -76,10 +78,24 @@ struct InteractionRow {
   double seconds = 0;
 };
 
+// How well the text block recovers the canon frame (the persons' initial relative pose) at a noise
+// level: every corpus sequence of every family, its first caption, both persons noised at step t
+// (the full 1000-step process, a fixed noise per sequence), each person in turn the current one
+// (with person_roles, its role). Errors are mean absolute errors over the 4 canon numbers in
+// their decoded units (× 10 / canon_gain: the 6D rotation's entries, metres), averaged over
+// sequences and persons (the first text_frames frames of each). `copy` is the estimator
+// x_t / √ᾱ_t, off by 10 √((1 − ᾱ_t) / ᾱ_t) |ε| (about 0.05 at t = 0, 0.36 at t = 20, 1.4 at
+// t = 100): a block should beat it, and at small t it can only by reading its own noisy canon.
+struct CanonRecoveryRow {
+  int64_t t = 0;
+  double block_err = 0, copy_err = 0;
+};
+
 struct ComMdmEvalResult {
   int64_t windows = 0;
   std::vector<PrefixRow> prefix;  // zero_velocity, no_block, commdm...
   std::vector<std::string> families;
+  std::vector<CanonRecoveryRow> canon_recovery;  // text block only; t ascending
   std::vector<InteractionRow> text;  // corpus, commdm, no_block
   std::vector<Gate> gates;
   nlohmann::json to_json() const;

@@ -3,6 +3,8 @@
 // motion file, complete their prefixes, run `eval commdm`, and the built-in blocks' defaults.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -103,6 +105,18 @@ TEST_F(TwoPersonCli, TrainSampleCompleteAndEvaluate) {
     EXPECT_NEAR(facing, row.at("facing").get<double>(), 1e-9);
   }
   EXPECT_NE(out.find("by family"), std::string::npos) << out;
+  // Canon recovery: the copy estimator x_t / sqrt(alpha_bar) is off by 10 sqrt((1 - alpha_bar) / alpha_bar) |eps|
+  // in decoded units: at t = 0 (1 - alpha_bar = 4.1e-5) about 10 * 0.0064 * 0.8 = 0.05, growing with t.
+  const nlohmann::json& cr = j.at("canon_recovery");
+  ASSERT_EQ(cr.size(), 8u);
+  EXPECT_EQ(cr.front().at("t"), 0);
+  EXPECT_EQ(cr.back().at("t"), 999);
+  EXPECT_LT(cr.front().at("copy_err").get<double>(), 0.1);
+  for (size_t i = 1; i < cr.size(); ++i) {
+    EXPECT_GT(cr[i].at("copy_err").get<double>(), cr[i - 1].at("copy_err").get<double>()) << cr.dump();
+    EXPECT_TRUE(std::isfinite(cr[i].at("block_err").get<double>()));
+  }
+  EXPECT_NE(out.find("canon recovery"), std::string::npos) << out;
 
   // Errors: a text prompt for a prefix block, a single-person file as a prefix, a block mismatch on resume.
   EXPECT_NE(run("two-person --model " + path("prefix.h5") + " --text hi --out " + path("x.h5"), out), 0);
