@@ -178,6 +178,9 @@ void add_train(CLI::App& app) {
                   "loss (0: the original's loss, where they are 4 of the (1+T)·263 values; not in the original)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  com->add_option("--canon-sigma", m->block.canon_sigma, "Precondition the canon path for a canon of this standard "
+                  "deviation in the diffusion's space (0: off, the original; 0.1 suits the corpus's tenths; not in the "
+                  "original)")->capture_default_str()->check(CLI::NonNegativeNumber);
   com->add_flag("--person-roles", m->block.person_roles, "Tell the block which person owns the canon frame (person 0) "
                 "with a learned role token (not in the original)");
   com->add_option("--prior-precision", m->prior_precision, "The frozen prior's linear layers: fp32 (exact) or bf16 "

@@ -7,32 +7,13 @@
 #include <set>
 #include <sstream>
 
+#include "nn/noise_schedule.h"
 #include "tensor/check.h"
 #include "tensor/parallel.h"
 
 namespace pm::infer {
 
 namespace {
-
-std::vector<double> base_betas(const DiffusionConfig& c) {
-  PM_CHECK(c.steps > 0, "diffusion: expected a positive number of steps, got ", c.steps);
-  std::vector<double> betas(c.steps);
-  const double T = static_cast<double>(c.steps);
-  if (c.schedule == "cosine") {
-    auto alpha_bar = [](double s) {
-      const double v = std::cos((s + 0.008) / 1.008 * M_PI / 2.0);
-      return v * v;
-    };
-    for (int64_t i = 0; i < c.steps; ++i)
-      betas[i] = std::min(1.0 - alpha_bar((i + 1) / T) / alpha_bar(i / T), 0.999);
-  } else if (c.schedule == "linear") {
-    const double scale = 1000.0 / T, lo = scale * 0.0001, hi = scale * 0.02;
-    for (int64_t i = 0; i < c.steps; ++i) betas[i] = c.steps == 1 ? lo : lo + (hi - lo) * i / (T - 1);  // np.linspace
-  } else {
-    throw Error("diffusion: unknown noise_schedule '" + c.schedule + "' (expected cosine or linear)");
-  }
-  return betas;
-}
 
 int64_t parse_count(const std::string& s, const std::string& all) {
   size_t used = 0;
@@ -122,7 +103,7 @@ std::vector<int64_t> space_timesteps(int64_t num_timesteps, const std::string& s
 
 GaussianDiffusion::GaussianDiffusion(const DiffusionConfig& c) : config_(c) {
   PM_CHECK(std::fegetround() == FE_TONEAREST, "diffusion: the floating-point rounding mode must be to-nearest");
-  const std::vector<double> base = base_betas(c);
+  const std::vector<double> base = nn::beta_schedule(c.schedule, c.steps);
   std::vector<int64_t> keep;
   if (c.respacing.empty()) {
     for (int64_t t = 0; t < c.steps; ++t) keep.push_back(t);

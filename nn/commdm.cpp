@@ -2,6 +2,7 @@
 #include "nn/commdm.h"
 
 #include "nn/config_json.h"
+#include "nn/noise_schedule.h"
 
 #include <algorithm>
 #include <cmath>
@@ -15,7 +16,7 @@ namespace pm::nn {
 namespace {
 const char* kComKeys[] = {"multi_backbone_split", "multi_func", "multi_num_layers", "predict_6dof",
                           "multi_heads",          "multi_ff_size", "multi_dropout", "prior_dropout",
-                          "canon_gain",           "person_roles",  "block_words"};
+                          "canon_gain",           "person_roles",  "block_words",   "canon_sigma"};
 
 template <class V>
 void read(const nlohmann::json& j, const char* key, V& out) { read_config_key(j, key, out, "ComMDM config"); }
@@ -41,6 +42,7 @@ nlohmann::json ComMdmConfig::to_json() const {
   j["prior_dropout"] = prior_dropout;
   j["canon_gain"] = canon_gain;
   if (person_roles) j["person_roles"] = true;  // absent: the original's block, as converted files have it
+  if (canon_sigma > 0.0f) j["canon_sigma"] = canon_sigma;  // absent: 0, the original's
   if (!block_words.empty()) j["block_words"] = block_words;
   return j;
 }
@@ -61,6 +63,7 @@ ComMdmConfig ComMdmConfig::from_json(const nlohmann::json& j) {
   read(j, "prior_dropout", c.prior_dropout);
   read(j, "canon_gain", c.canon_gain);
   read(j, "person_roles", c.person_roles);
+  read(j, "canon_sigma", c.canon_sigma);
   if (j.contains("block_words")) {
     PM_CHECK(j["block_words"].is_array(), "ComMDM config: block_words must be an array of words, got ",
              j["block_words"].type_name());
@@ -90,6 +93,8 @@ void ComMdmConfig::validate() const {
   PM_CHECK(dropout >= 0.0f && dropout < 1.0f, "ComMDM config: multi_dropout must be in [0, 1), got ", dropout);
   PM_CHECK(std::isfinite(canon_gain) && canon_gain > 0.0f, "ComMDM config: canon_gain must be a positive number, got ",
            canon_gain);
+  PM_CHECK(std::isfinite(canon_sigma) && canon_sigma >= 0.0f, "ComMDM config: canon_sigma must be 0 (off) or a "
+           "positive number, got ", canon_sigma);
   PM_CHECK(prior.input_feats() > ComMdm::kCanon, "ComMDM config: the motion needs more than ", ComMdm::kCanon,
            " features for the canon frame");
   PM_CHECK(!prior.mask_frames, "ComMDM: the prior was trained with mask_frames (a key-padding mask over padded frames); "
@@ -165,9 +170,28 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
     for (int64_t v : r) PM_CHECK(v == 0 || v == 1, "ComMDM: a role is 0 (the canon frame's owner) or 1, got ", v);
   }
 
-  std::vector<Tensor> mid(P), canon(P);
+  // canon_sigma: the preconditioning's per-row factors (B, 1), from ᾱ at each row's t.
+  Tensor c_in, c_skip, c_out;
+  if (com_config.canon_sigma > 0.0f) {
+    const nlohmann::json& e = config.extra;  // the process the prior was trained with (null: the original's default)
+    const int64_t steps = e.is_object() ? e.value("diffusion_steps", int64_t{1000}) : 1000;
+    const std::vector<double> ab =
+        alphas_cumprod(e.is_object() ? e.value("noise_schedule", std::string("cosine")) : "cosine", steps);
+    const double s2 = static_cast<double>(com_config.canon_sigma) * com_config.canon_sigma;
+    c_in = Tensor::empty(Shape{B, 1}), c_skip = Tensor::empty(Shape{B, 1}), c_out = Tensor::empty(Shape{B, 1});
+    for (int64_t b = 0; b < B; ++b) {
+      const int64_t tb = t.values[static_cast<size_t>(b)];
+      PM_CHECK(tb >= 0 && tb < steps, "ComMDM: timestep ", tb, " outside the process's ", steps, " steps");
+      const double a = ab[static_cast<size_t>(tb)], v = a * s2 + 1.0 - a;
+      c_in.data()[b] = static_cast<float>(1.0 / std::sqrt(v));
+      c_skip.data()[b] = static_cast<float>(std::sqrt(a) * s2 / v);
+      c_out.data()[b] = static_cast<float>(std::sqrt(s2 * (1.0 - a) / v));
+    }
+  }
+  std::vector<Tensor> mid(P), canon(P), canon_in(P);
   for (size_t p = 0; p < P; ++p) {
     canon[p] = reshape(narrow(narrow(x_t[p], 1, 0, 1), 2, 0, kCanon), {B, kCanon});
+    canon_in[p] = c_in.defined() ? mul(canon[p], c_in) : canon[p];
     mid[p] = run_layers(embed_sequence(narrow(x_t[p], 1, 1, T), emb), 0, split);  // (B, T+1, D)
   }
   const std::string out_kind = com_config.out();
@@ -176,14 +200,15 @@ std::vector<Tensor> ComMdm::forward_persons(const std::vector<Tensor>& x_t, cons
     const size_t pp = static_cast<size_t>(p);
     const Tensor other = mean_of_others(mid, pp);
     Tensor x = com_config.in_both() ? multi_person->aggregation->forward(concat({mid[pp], other}, 2)) : other;
-    Tensor c = multi_person->canon_agg->forward(concat({canon[pp], mean_of_others(canon, pp)}, 1));
+    Tensor c = multi_person->canon_agg->forward(concat({canon_in[pp], mean_of_others(canon_in, pp)}, 1));
     if (multi_person->role_emb != nullptr) {
       const std::vector<int64_t> role = roles.empty() ? std::vector<int64_t>(static_cast<size_t>(B), p == 0 ? 0 : 1) : roles[pp];
       c = add(c, multi_person->role_emb->forward(IndexTensor(Shape{B}, role)));
     }
     if (bag.defined()) c = add(c, bag);
     const Tensor y = multi_person->model->forward(concat({reshape(c, {B, 1, D}), x}, 1));  // (B, T+2, D)
-    const Tensor canon_pred = multi_person->canon_out->forward(reshape(narrow(y, 1, 0, 1), {B, D}));  // (B, 4)
+    Tensor canon_pred = multi_person->canon_out->forward(reshape(narrow(y, 1, 0, 1), {B, D}));  // (B, 4)
+    if (c_skip.defined()) canon_pred = add(mul(canon[pp], c_skip), mul(canon_pred, c_out));
     Tensor h = mid[pp];
     if (out_kind == "cur") {
       h = add(h, narrow(y, 1, 1, T + 1));

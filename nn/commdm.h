@@ -11,6 +11,7 @@
 //   [c'; δ]  = multi_person.model([c; x])                     2-layer post-norm transformer, no PE
 //   out_cur  mid_p += δ (all T+1 positions)   out_cond: position 0 only   out_direct: nothing
 //   x0_p     = [pad(canon_out(c'), F); output_process(seqTransEncoder_end(mid_p)[:, 1:])]
+// (canon_sigma, ours, preconditions the canon path: see below.)
 // With P = 2 the mean over the others is the other person, so this is the original exactly; with
 // P > 2 the same block (trained on pairs) reads the mean of the others.
 //
@@ -56,6 +57,17 @@ struct ComMdmConfig {
   // symmetric in the persons, and with the corpus's mirror-image canons (person 0 +R, +t; person 1
   // the opposite) both persons regress to the same canon.
   bool person_roles = false;
+  // canon_sigma (ours; 0 = the original): preconditions the canon path for a canon of about this
+  // standard deviation in the diffusion's space (EDM's, Karras et al. 2022, in VP form). With
+  // a = ᾱ_t and v = a·σ² + 1 − a (the noisy canon's variance), the block reads the canons
+  // scaled by c_in = 1/√v, and predicts c_skip·canon_t + c_out·canon_out(c') with
+  // c_skip = √a·σ²/v (the best linear guess of the canon from its noisy self) and
+  // c_out = σ·√(1 − a)/√v (that guess's error). Without it the canon enters as 4 numbers of about
+  // ±0.1 among the prior's activations and the blocks learn to ignore it (`eval commdm`'s canon
+  // recovery is as bad at t = 0 as from pure noise); with it, copying the noisy canon is what the
+  // block does before it learns anything, at small t. ᾱ_t comes from the config's noise_schedule
+  // and diffusion_steps.
+  float canon_sigma = 0.0f;
   // block_words (ours; empty = the original): a vocabulary for the block's own bag of words,
   // multi_person.words (Linear |V| -> D), added to the canon token: the fraction of each
   // vocabulary word among a caption's words, dropped wherever the condition drops the text. The frozen prior's text encoder knows only the words

@@ -116,6 +116,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
         {"prior_dropout", opt.block.prior_dropout, have.prior_dropout},
         {"canon_gain", opt.block.canon_gain, have.canon_gain},
         {"person_roles", opt.block.person_roles, have.person_roles},
+        {"canon_sigma", opt.block.canon_sigma, have.canon_sigma},
         {"block_words", opt.block_words, !have.block_words.empty()}};
     for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
     if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;

@@ -4,6 +4,9 @@
 // the prior kept in eval mode in training, P > 2 persons, and config and input errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+
 #include <filesystem>
 #include <map>
 
@@ -215,6 +218,64 @@ TEST(ComMdm, ThreePersonsReadTheMeanOfTheOthers) {
   EXPECT_EQ(ab[1].to_vector(), ba[0].to_vector());
   // A third person changes what the first sees.
   EXPECT_NE(three[0].to_vector(), ab[0].to_vector());
+}
+
+TEST(ComMdm, CanonSigmaPreconditionsTheCanonPath) {
+  // With canon_sigma s the block reads each canon times c_in = 1/sqrt(v) and predicts
+  // c_skip * canon_t + c_out * head, v = a s^2 + 1 - a, a = alpha_bar_t. So it equals the plain
+  // block fed the canons times c_in, with its canon head scaled by c_out and c_skip * canon_t added.
+  nn::ComMdmConfig c = tiny(2);
+  Generator init(9);
+  nn::ComMdm plain(c, init);
+  c.canon_sigma = 0.1f;
+  Generator init2(9);
+  nn::ComMdm m(c, init2);
+  plain.eval(), m.eval();
+  EXPECT_EQ(m.num_parameters(true), plain.num_parameters(true));  // no parameter of its own
+  EXPECT_FALSE(plain.com_config.to_json().contains("canon_sigma"));  // the original's config, unchanged
+  EXPECT_FLOAT_EQ(nn::ComMdmConfig::from_json(m.com_config.to_json()).canon_sigma, 0.1f);
+  // The cosine schedule's alpha_bar_t = f((t + 1) / 1000) / f(0) below its cap, f(u) = cos((u + 0.008) / 1.008 pi/2)^2.
+  auto f = [](double u) { return std::pow(std::cos((u + 0.008) / 1.008 * M_PI / 2), 2); };
+  const std::vector<int64_t> ts = {0, 20, 500};
+  Pair in = pair(3, 5, 31);
+  in.t = IndexTensor(Shape{3}, ts);
+  Tensor a2 = in.a.clone(), b2 = in.b.clone();
+  std::vector<double> skip(3), out(3);
+  for (int64_t r = 0; r < 3; ++r) {
+    const double a = f((ts[r] + 1) / 1000.0) / f(0), v = a * 0.01 + 1 - a;
+    skip[r] = std::sqrt(a) * 0.01 / v, out[r] = 0.1 * std::sqrt((1 - a) / v);
+    for (int64_t k = 0; k < nn::ComMdm::kCanon; ++k) {
+      a2.data()[r * 5 * 9 + k] *= static_cast<float>(1 / std::sqrt(v));
+      b2.data()[r * 5 * 9 + k] *= static_cast<float>(1 / std::sqrt(v));
+    }
+  }
+  const std::vector<Tensor> got = m.forward_persons({in.a, in.b}, in.t, in.text);
+  const std::vector<Tensor> ref = plain.forward_persons({a2, b2}, in.t, in.text);
+  for (int p = 0; p < 2; ++p) {
+    const Tensor& x = p == 0 ? in.a : in.b;
+    for (int64_t r = 0; r < 3; ++r) {
+      for (int64_t k = 0; k < nn::ComMdm::kCanon; ++k) {
+        const int64_t i = r * 5 * 9 + k;
+        EXPECT_NEAR(got[p].data()[i], skip[r] * x.data()[i] + out[r] * ref[p].data()[i], 2e-6) << p << " " << r << " " << k;
+      }
+      // The motion frames see the same canon token, so they are the plain block's.
+      for (int64_t i = r * 5 * 9 + 9; i < (r + 1) * 5 * 9; ++i) EXPECT_NEAR(got[p].data()[i], ref[p].data()[i], 1e-6);
+    }
+  }
+  // Nearly noise-free (t = 0: a = 1 - 4.1e-5) the prediction is nearly the noisy canon itself.
+  EXPECT_NEAR(skip[0], 0.996, 1e-3);
+  EXPECT_LT(out[0], 0.007);
+  EXPECT_GT(out[2], 0.09);  // t = 500: mostly the head's
+  // Gradients reach the block through the preconditioned path.
+  Tensor loss = sum(m.forward_persons({in.a, in.b}, in.t, in.text)[0].narrow(1, 0, 1));
+  loss.backward();
+  const std::vector<float> g = m.multi_person->canon_agg->weight.grad().to_vector();
+  EXPECT_TRUE(std::any_of(g.begin(), g.end(), [](float v) { return v != 0.0f; }));
+  testing::expect_error([] {
+    nn::ComMdmConfig bad = tiny(2);
+    bad.canon_sigma = -1;
+    bad.validate();
+  }, {"canon_sigma must be 0 (off) or a positive number, got -1"});
 }
 
 TEST(ComMdm, PersonRolesBreakThePairsSymmetry) {

@@ -157,6 +157,19 @@ TEST_F(TrainComMdm, CanonGainIsStoredChangesTheTargetAndMustMatchToResume) {
   testing::expect_error([&] { train::train_commdm(gained); }, {"canon_gain must be a positive number"});
 }
 
+TEST_F(TrainComMdm, CanonSigmaIsStoredAndMustMatchToResume) {
+  train::ComMdmTrainOptions plain = options("s0.h5", 2), precond = options("s1.h5", 2);
+  precond.block.canon_sigma = 0.1f;
+  // The same batches, noise and t: only the canon path differs.
+  EXPECT_NE(train::train_commdm(plain).loss, train::train_commdm(precond).loss);
+  EXPECT_FLOAT_EQ(nn::load_checkpoint(precond.out).config.at("canon_sigma").get<float>(), 0.1f);
+  EXPECT_FALSE(nn::load_checkpoint(plain.out).config.contains("canon_sigma"));
+  EXPECT_FLOAT_EQ(nn::load_commdm(precond.out)->com_config.canon_sigma, 0.1f);
+  train::ComMdmTrainOptions other = precond;
+  other.steps = 3, other.resume = true, other.block.canon_sigma = 0.0f;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--canon-sigma: the run used 0.1"});
+}
+
 // canon_l2 by hand, and --canon-weight: the first step's loss grows by exactly weight × that error.
 TEST_F(TrainComMdm, CanonWeightAddsTheCanonNumbersErrorAndMustMatchToResume) {
   Tensor pred = Tensor::zeros(Shape{2, 3, 6}), target = Tensor::zeros(Shape{2, 3, 6});
