@@ -105,15 +105,27 @@ TEST_F(TwoPersonCli, TrainSampleCompleteAndEvaluate) {
     EXPECT_NEAR(facing, row.at("facing").get<double>(), 1e-9);
   }
   EXPECT_NE(out.find("by family"), std::string::npos) << out;
-  // Canon recovery: the copy estimator x_t / sqrt(alpha_bar) is off by 10 sqrt((1 - alpha_bar) / alpha_bar) |eps|
-  // in decoded units: at t = 0 (1 - alpha_bar = 4.1e-5) about 10 * 0.0064 * 0.8 = 0.05, growing with t.
+  // Canon recovery: the copy estimator x_t / sqrt(alpha_bar) misses by 10 sqrt((1 - alpha_bar) / alpha_bar) |eps| per
+  // number (decoded units), with the same eps at every t. So its error divided by that factor is one value at every t
+  // (the cosine schedule's closed form alpha_bar_t = f((t + 1) / 1000) / f(0) holds below its cap, so up to t = 900),
+  // about 10 * sqrt(2 / pi) = 8 for many numbers.
   const nlohmann::json& cr = j.at("canon_recovery");
   ASSERT_EQ(cr.size(), 8u);
   EXPECT_EQ(cr.front().at("t"), 0);
   EXPECT_EQ(cr.back().at("t"), 999);
-  EXPECT_LT(cr.front().at("copy_err").get<double>(), 0.1);
+  auto f = [](double u) { return std::pow(std::cos((u + 0.008) / 1.008 * M_PI / 2), 2); };
+  auto per_eps = [&](const nlohmann::json& row) {
+    const double a = f((row.at("t").get<int>() + 1) / 1000.0) / f(0);
+    return row.at("copy_err").get<double>() / std::sqrt((1 - a) / a);
+  };
+  const double e0 = per_eps(cr.front());
+  EXPECT_GT(e0, 4.0) << cr.dump();
+  EXPECT_LT(e0, 12.0) << cr.dump();
   for (size_t i = 1; i < cr.size(); ++i) {
     EXPECT_GT(cr[i].at("copy_err").get<double>(), cr[i - 1].at("copy_err").get<double>()) << cr.dump();
+    if (cr[i].at("t").get<int>() <= 900) {
+      EXPECT_NEAR(per_eps(cr[i]) / e0, 1.0, 1e-3) << cr.dump();
+    }
     EXPECT_TRUE(std::isfinite(cr[i].at("block_err").get<double>()));
   }
   EXPECT_NE(out.find("canon recovery"), std::string::npos) << out;
