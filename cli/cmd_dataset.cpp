@@ -34,6 +34,11 @@ void add_dataset(CLI::App& app) {
                     "the train split")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  synth->add_option("--seated", o->seated, "Also write this many clips of sit_down or stand_up between two standing "
+                    "actions, getting up again or sitting down first in the transition frames, captioned as that "
+                    "action alone, into the train split")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   synth->add_flag("--two-person", o->two_person, "Write two-person interaction sequences instead");
   synth->add_option("--train-pairs", o->train_pairs, "Two-person train sequences")->capture_default_str();
   synth->add_option("--val-pairs", o->val_pairs, "Two-person validation sequences")->capture_default_str();

@@ -32,6 +32,7 @@ constexpr uint64_t kSplitKey = 0x73706c6974733031ull;
 constexpr uint64_t kSequentialKey = 0x5365717565303031ull;
 constexpr uint64_t kTransitionKey = 0x5472616e73303031ull;
 constexpr uint64_t kBetweenKey = 0x4265747765656e31ull;
+constexpr uint64_t kSeatedKey = 0x5365617465643031ull;
 constexpr int64_t kBatch = 64;
 
 std::string clip_id(int64_t i) {
@@ -221,24 +222,25 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
   list_train_clips("S", family, copies, labels, train_list, families, labels_out);
 }
 
-// The between clips' files (ids B000000..., mirrors MB000000...), listed and labelled as
-// write_sequential's: each captioned as its middle action alone.
-void write_between(const SynthOptions& opt, std::string& train_list, std::string& families,
+// Between clips' files (ids <prefix>000000..., mirrors M<prefix>000000...), listed and labelled as
+// write_sequential's: each captioned as its middle action alone. `n` clips of `generate`, their
+// captions drawn from streams keyed by `caption_key`.
+void write_between(const SynthOptions& opt, int64_t n, const std::string& prefix, uint64_t caption_key,
+                   BetweenClip (*generate)(uint64_t, int64_t), std::string& train_list, std::string& families,
                    std::vector<std::string>& labels_out) {
   const fs::path root(opt.out);
-  const int64_t n = opt.between;
   const int copies = opt.mirrors ? 2 : 1;
   std::vector<std::string> labels(n * copies), family(n);
   batched(n, {}, [&](int64_t i) {
-    const BetweenClip clip = generate_between_clip(opt.seed, i);
+    const BetweenClip clip = generate(opt.seed, i);
     family[i] = clip.before.family + "+" + clip.action.family + "+" + clip.after.family;
-    Rng cap_rng(opt.seed ^ kCaptionKey ^ kBetweenKey, static_cast<uint64_t>(i));
+    Rng cap_rng(opt.seed ^ kCaptionKey ^ caption_key, static_cast<uint64_t>(i));
     const std::vector<std::string> caps = make_captions(clip.action, cap_rng, 3);
     const int64_t frames = clip.joints.size(0);
     // Whole-clip captions whose transition frames are the neighbours and the cross-fades into them.
     const std::vector<FrameRange> ranges(
         caps.size(), FrameRange{0, 0, {{0, clip.action_start + kSequentialBlend}, {clip.action_end, frames}}});
-    const std::string base = "B" + clip_id(i);
+    const std::string base = prefix + clip_id(i);
     for (int m = 0; m < copies; ++m) {
       const std::string id = (m ? "M" : "") + base;
       write_clip_files(root, id, clip.joints, caps, m != 0, ranges);
@@ -253,7 +255,7 @@ void write_between(const SynthOptions& opt, std::string& train_list, std::string
                                ", \"after\": " + json_string(clip.after.family) + "}";
     }
   });
-  list_train_clips("B", family, copies, labels, train_list, families, labels_out);
+  list_train_clips(prefix, family, copies, labels, train_list, families, labels_out);
 }
 
 void write_single(const SynthOptions& opt, const ProgressFn& progress) {
@@ -298,7 +300,9 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
     }
   }
   if (opt.sequential > 0) write_sequential(opt, lists[0], fam, labels);
-  if (opt.between > 0) write_between(opt, lists[0], fam, labels);
+  if (opt.between > 0) write_between(opt, opt.between, "B", kBetweenKey, generate_between_clip, lists[0], fam, labels);
+  if (opt.seated > 0)
+    write_between(opt, opt.seated, "G", kSeatedKey, generate_seated_between_clip, lists[0], fam, labels);
   write_text(root / "train.txt", lists[0]);
   write_text(root / "val.txt", lists[1]);
   write_text(root / "test.txt", lists[2]);
@@ -396,8 +400,9 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
   PM_CHECK(opt.threads >= 0, "synth: threads must be >= 0, got ", opt.threads);
   ThreadScope threads(opt.threads);
   if (opt.two_person) {
-    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0 && opt.between == 0, "synth: --sequential, --moving-joins and --between add single-person clips; they do not combine "
-             "with --two-person");
+    PM_CHECK(opt.sequential == 0 && opt.moving_joins == 0 && opt.between == 0 && opt.seated == 0,
+             "synth: --sequential, --moving-joins, --between and --seated add single-person clips; they do not "
+             "combine with --two-person");
     PM_CHECK(opt.train_pairs >= 1 && opt.val_pairs >= 0 && opt.test_pairs >= 0,
              "synth: expected train pairs >= 1 and val/test pairs >= 0, got ", opt.train_pairs, "/", opt.val_pairs, "/",
              opt.test_pairs);
@@ -406,6 +411,7 @@ void synthesize_corpus(const SynthOptions& opt, const ProgressFn& progress) {
     PM_CHECK(opt.clips >= 1, "synth: expected clips >= 1, got ", opt.clips);
     PM_CHECK(opt.sequential >= 0, "synth: expected sequential clips >= 0, got ", opt.sequential);
     PM_CHECK(opt.between >= 0, "synth: expected between clips >= 0, got ", opt.between);
+    PM_CHECK(opt.seated >= 0, "synth: expected seated clips >= 0, got ", opt.seated);
     PM_CHECK(opt.moving_joins >= 0 && opt.moving_joins <= opt.sequential, "synth: expected moving joins in [0, ",
              opt.sequential, "] (they are some of the --sequential clips), got ", opt.moving_joins);
     PM_CHECK(!opt.transitions || opt.sequential > 0, "synth: --transitions captions the two-action clips' actions; it "

@@ -4,6 +4,7 @@
 #include "data/synth/families.h"
 
 #include <algorithm>
+#include <cmath>
 #include <functional>
 
 #include "data/skeleton.h"
@@ -504,6 +505,17 @@ Tensor sit_motion(Gen& g, int T, float start, float dur) {
   return realize(ch);
 }
 
+// Standing up is sitting down played backwards: a valid motion of the same skeleton, started at
+// the origin like every other clip.
+Tensor played_backwards(const Tensor& j) {
+  const int64_t T = j.size(0), frame = kJoints * 3;
+  Tensor rev = Tensor::empty(j.shape());
+  for (int64_t t = 0; t < T; ++t) std::copy_n(j.data() + (T - 1 - t) * frame, frame, rev.data() + t * frame);
+  const float x0 = rev.data()[0], z0 = rev.data()[2];
+  for (int64_t i = 0; i < T * kJoints; ++i) rev.data()[3 * i] -= x0, rev.data()[3 * i + 2] -= z0;
+  return rev;
+}
+
 Tensor fam_sit(Gen& g, bool stand_up) {
   const int T = length(g.r, 3.0f, 7.0f);
   const float dur = g.r.range(1.2f, 2.2f) * kFps;
@@ -511,15 +523,7 @@ Tensor fam_sit(Gen& g, bool stand_up) {
   Tensor j = sit_motion(g, T, start, dur);
   g.lab.family = stand_up ? "stand_up" : "sit_down";
   g.num("duration_s", dur / kFps);
-  if (!stand_up) return j;
-  // Standing up is sitting down played backwards: a valid motion of the same skeleton.
-  Tensor rev = Tensor::empty(j.shape());
-  const int64_t frame = kJoints * 3;
-  for (int t = 0; t < T; ++t) std::copy_n(j.data() + (T - 1 - t) * frame, frame, rev.data() + t * frame);
-  // Start the standing-up clip at the origin like every other clip.
-  const float x0 = rev.data()[0], z0 = rev.data()[2];
-  for (int64_t i = 0; i < T * kJoints; ++i) rev.data()[3 * i] -= x0, rev.data()[3 * i + 2] -= z0;
-  return rev;
+  return stand_up ? played_backwards(j) : j;
 }
 
 Tensor fam_bow(Gen& g) {
@@ -1061,6 +1065,16 @@ SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t
   }
   PM_CHECK(false, "synth: unknown family '", family, "'");
   return {};
+}
+
+Tensor seated_change(uint64_t seed, int64_t index, bool stand_up) {
+  Rng r(seed, static_cast<uint64_t>(index));
+  MotionLabel unused;
+  Gen g{r, unused};
+  const float dur = r.range(kSeatedChangeSeconds[0], kSeatedChangeSeconds[1]) * kFps;
+  const int T = static_cast<int>(std::ceil(dur)) + 2 * kSeatedChangeHold;
+  const Tensor j = sit_motion(g, T, static_cast<float>(kSeatedChangeHold), dur);
+  return stand_up ? played_backwards(j) : j;
 }
 
 SynthClip generate_clip(uint64_t seed, int64_t index) {

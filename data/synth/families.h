@@ -52,6 +52,15 @@ struct LocomotionOptions {
 // Throws for a family other than walk, jog and run with either option set.
 SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t index, const LocomotionOptions& loco);
 
+// A quick change between standing and sitting with no hold before or after (kSeatedChangeHold
+// frames at rest at each end, the move itself kSeatedChangeSeconds long, faster than a sit_down
+// clip's 1.2 to 2.2 s): the transition that lets a seated action lead into a standing one, or a
+// standing one into stand_up (sequential.h's seated between clips). (T, 22, 3) from the origin
+// facing +Z, as a clip's joints; sitting down unless `stand_up`. Its own stream (seed, index).
+constexpr float kSeatedChangeSeconds[2] = {0.9f, 1.3f};
+constexpr int kSeatedChangeHold = 2;
+Tensor seated_change(uint64_t seed, int64_t index, bool stand_up);
+
 // Two-person interactions: both persons in one world frame, same length (80..196 frames).
 const std::vector<std::string>& interaction_names();
 struct SynthPair {

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 
 #include "data/skeleton.h"
 #include "data/synth/captions.h"
@@ -23,6 +24,11 @@ constexpr uint64_t kBetweenPickKey = 0x6274777069636b31ull;
 constexpr uint64_t kBetweenBeforeKey = 0x6274776265663031ull;
 constexpr uint64_t kBetweenActionKey = 0x6274776163743031ull;
 constexpr uint64_t kBetweenAfterKey = 0x6274776166743031ull;
+constexpr uint64_t kSeatedPickKey = 0x7374647069636b31ull;
+constexpr uint64_t kSeatedBeforeKey = 0x7374646265663031ull;
+constexpr uint64_t kSeatedActionKey = 0x7374646163743031ull;
+constexpr uint64_t kSeatedChangeKey = 0x73746463686e6731ull;
+constexpr uint64_t kSeatedAfterKey = 0x7374646166743031ull;
 constexpr float kMaxFeetGap = 0.1f;  // m, moving joins: a foot's distance between the two clips' poses
 constexpr int kAttempts = 256;  // clip draws per pair of families before the pair is drawn again
 
@@ -231,6 +237,28 @@ SequentialClip generate_moving_join_clip(uint64_t seed, int64_t index) {
   }
 }
 
+namespace {
+
+// A between clip's neighbours: the last kSequentialBlend + e0 frames of a clip of `before` (drawn
+// from `before_seed` at `stream`), which must come to rest, and the first kSequentialBlend + e1 of
+// one of `after`; nothing when a clip is too short or the first does not stop.
+struct Neighbours {
+  Tensor tail, head;
+  MotionLabel before, after;
+};
+std::optional<Neighbours> draw_neighbours(const std::string& before, uint64_t before_seed, int64_t e0,
+                                          const std::string& after, uint64_t after_seed, int64_t e1, uint64_t stream) {
+  SynthClip b = generate_family_clip(before, before_seed, static_cast<int64_t>(stream));
+  const int64_t tb = b.joints.size(0), n0 = kSequentialBlend + e0, n1 = kSequentialBlend + e1;
+  if (tb < n0 || !ends_at_rest(b.joints)) return std::nullopt;
+  SynthClip a = generate_family_clip(after, after_seed, static_cast<int64_t>(stream));
+  if (a.joints.size(0) < n1) return std::nullopt;
+  return Neighbours{b.joints.narrow(0, tb - n0, n0).clone(), a.joints.narrow(0, 0, n1).clone(), std::move(b.label),
+                    std::move(a.label)};
+}
+
+}  // namespace
+
 const std::vector<std::string>& between_families() {
   static const std::vector<std::string> f = [] {
     std::vector<std::string> out;
@@ -262,18 +290,50 @@ BetweenClip generate_between_clip(uint64_t seed, int64_t index) {
       SynthClip mid = generate_family_clip(m, seed ^ kBetweenActionKey, static_cast<int64_t>(stream));
       const int64_t tm = mid.joints.size(0);
       if (e0 + tm + e1 > kMaxFrames || !ends_at_rest(mid.joints)) continue;
-      SynthClip before = generate_family_clip(a, seed ^ kBetweenBeforeKey, static_cast<int64_t>(stream));
-      const int64_t tb = before.joints.size(0), n0 = kSequentialBlend + e0, n1 = kSequentialBlend + e1;
-      if (tb < n0 || !ends_at_rest(before.joints)) continue;
-      SynthClip after = generate_family_clip(c, seed ^ kBetweenAfterKey, static_cast<int64_t>(stream));
-      if (after.joints.size(0) < n1) continue;
-      const Tensor tail = before.joints.narrow(0, tb - n0, n0).clone();
-      const Tensor head = after.joints.narrow(0, 0, n1).clone();
+      std::optional<Neighbours> n = draw_neighbours(a, seed ^ kBetweenBeforeKey, e0, c, seed ^ kBetweenAfterKey, e1, stream);
+      if (!n) continue;
       BetweenClip out;
-      out.joints = join_actions(join_actions(tail, mid.joints, kSequentialBlend), head, kSequentialBlend);
-      out.before = std::move(before.label), out.action = std::move(mid.label), out.after = std::move(after.label);
+      out.joints = join_actions(join_actions(n->tail, mid.joints, kSequentialBlend), n->head, kSequentialBlend);
+      out.before = std::move(n->before), out.action = std::move(mid.label), out.after = std::move(n->after);
       out.action_start = e0;
       out.action_end = e0 + tm - kSequentialBlend;
+      return out;
+    }
+  }
+}
+
+BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index) {
+  const bool sits = index % 2 == 0;
+  const std::string middle = sits ? "sit_down" : "stand_up";
+  const auto& firsts = sequential_first_families();
+  const auto& seconds = sequential_second_families();
+  Rng pick(seed ^ kSeatedPickKey, static_cast<uint64_t>(index));
+  for (int round = 0;; ++round) {
+    PM_CHECK(round < 64, "synth: no ", middle, " fits between two others in ", kMaxFrames, " frames for seated clip ", index);
+    const std::string& a = firsts[static_cast<size_t>(pick.integer(0, static_cast<int>(firsts.size()) - 1))];
+    const std::string& c = seconds[static_cast<size_t>(pick.integer(0, static_cast<int>(seconds.size()) - 1))];
+    if (a == middle || c == middle) continue;
+    const int64_t e0 = pick.integer(kOtherActionExtra[0], kOtherActionExtra[1]),
+                  e1 = pick.integer(kOtherActionExtra[0], kOtherActionExtra[1]);
+    for (int k = 0; k < kAttempts; ++k) {
+      const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
+      SynthClip mid = generate_family_clip(middle, seed ^ kSeatedActionKey, static_cast<int64_t>(stream));
+      // Getting up after sitting down, or sitting down before standing up.
+      const Tensor change = seated_change(seed ^ kSeatedChangeKey, static_cast<int64_t>(stream), sits);
+      const int64_t tm = mid.joints.size(0), tc = change.size(0), b = kSequentialBlend;
+      if (e0 + tm + tc - b + e1 > kMaxFrames) continue;
+      std::optional<Neighbours> n = draw_neighbours(a, seed ^ kSeatedBeforeKey, e0, c, seed ^ kSeatedAfterKey, e1, stream);
+      if (!n) continue;
+      BetweenClip out;
+      if (sits) {
+        out.joints = join_actions(join_actions(join_actions(n->tail, mid.joints, b), change, b), n->head, b);
+        out.action_start = e0;
+      } else {
+        out.joints = join_actions(join_actions(join_actions(n->tail, change, b), mid.joints, b), n->head, b);
+        out.action_start = e0 + tc - b;
+      }
+      out.action_end = out.action_start + tm - b;
+      out.before = std::move(n->before), out.action = std::move(mid.label), out.after = std::move(n->after);
       return out;
     }
   }

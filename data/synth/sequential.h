@@ -87,4 +87,16 @@ const std::vector<std::string>& between_families();
 // disjoint from every other clip's.
 BetweenClip generate_between_clip(uint64_t seed, int64_t index);
 
+// Seated between clips: sit_down or stand_up between two standing actions, which the clips above
+// never show (a seated end cannot lead into a standing action), though a DoubleTake middle interval
+// of either has standing neighbours. Even indices sit down and then get up again (families.h's
+// seated_change) before the action after; odd ones sit down quickly after the action before, then
+// stand up. The quick change is a transition, as the neighbours' frames are: [action_start,
+// action_end) is the sit_down or stand_up clip's own frames up to the cross-fade out of it, so a
+// sit_down's transition frames after it hold the getting up, a stand_up's before it the sitting
+// down. The neighbours come from sequential_first_families() and sequential_second_families()
+// (neither is the action's family), with 5 to 20 frames beyond their cross-fades, as a between
+// clip's. Streams are disjoint from every other clip's.
+BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index);
+
 }  // namespace pm::data::synth

@@ -707,6 +707,31 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
   fs::remove_all(seq);
 }
 
+// A between clip's files and labels in corpus `root`: its family "before+action+after", its
+// action's frames, its mirror, its features, and three captions of the action alone over the whole
+// clip whose transition frames are the neighbours and the cross-fades into them (trans_emb priors).
+void expect_between_clip_written(const fs::path& root, const nlohmann::json& labels, const std::string& id,
+                                 const BetweenClip& c) {
+  SCOPED_TRACE(id);
+  const nlohmann::json& l = labels.at("clips").at(id);
+  EXPECT_EQ(l.at("family"), c.before.family + "+" + c.action.family + "+" + c.after.family);
+  EXPECT_EQ(l.at("action_start"), c.action_start);
+  EXPECT_EQ(l.at("action_end"), c.action_end);
+  EXPECT_EQ(l.at("action").at("family"), c.action.family);
+  EXPECT_EQ(labels.at("clips").at("M" + id).at("mirror_of"), id);
+  const Tensor feats = read_npy_tensor((root / "new_joint_vecs" / (id + ".npy")).string());
+  EXPECT_EQ(feats.shape(), (Shape{c.joints.size(0) - 1, kFeatures}));
+  const auto text = lines(root / "texts" / (id + ".txt"));
+  ASSERT_EQ(text.size(), 3u);
+  const std::string tr = "#transition=0:" + std::to_string(c.action_start + kSequentialBlend) + " " +
+                         std::to_string(c.action_end) + ":" + std::to_string(c.joints.size(0));
+  for (const std::string& t : text) {
+    EXPECT_EQ(t.find(" and then "), std::string::npos) << t;
+    EXPECT_NE(t.find("#0.0#0.0"), std::string::npos) << t << ": the whole clip";
+    EXPECT_EQ(t.substr(t.size() - std::min(t.size(), tr.size())), tr) << t;
+  }
+}
+
 TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
   const auto& middles = between_families();
   EXPECT_EQ(std::count(middles.begin(), middles.end(), "sit_down"), 0) << "ends seated";
@@ -755,29 +780,108 @@ TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
   expect_train_list_appended(plain, with, 6, "B000000");
   const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
   EXPECT_TRUE(labels.at("clips").contains("MS000001")) << "the sequential clips' labels are kept";
-  for (int64_t i = 0; i < 3; ++i) {
-    const std::string id = "B00000" + std::to_string(i);
-    const BetweenClip c = generate_between_clip(21, i);
-    const nlohmann::json& l = labels.at("clips").at(id);
-    EXPECT_EQ(l.at("family"), c.before.family + "+" + c.action.family + "+" + c.after.family);
-    EXPECT_EQ(l.at("action_start"), c.action_start);
-    EXPECT_EQ(l.at("action").at("family"), c.action.family);
-    EXPECT_EQ(labels.at("clips").at("M" + id).at("mirror_of"), id);
-    const Tensor feats = read_npy_tensor((with / "new_joint_vecs" / (id + ".npy")).string());
-    EXPECT_EQ(feats.shape(), (Shape{c.joints.size(0) - 1, kFeatures}));
-    const auto text = lines(with / "texts" / (id + ".txt"));
-    ASSERT_EQ(text.size(), 3u);
-    for (const std::string& t : text) {
-      EXPECT_EQ(t.find(" and then "), std::string::npos) << t;
-      EXPECT_NE(t.find("#0.0#0.0"), std::string::npos) << t << ": the whole clip";
-      // The neighbours and the cross-fades into them are its transition frames (trans_emb priors).
-      const std::string tr = "#transition=0:" + std::to_string(c.action_start + kSequentialBlend) + " " +
-                             std::to_string(c.action_end) + ":" + std::to_string(c.joints.size(0));
-      EXPECT_EQ(t.substr(t.size() - std::min(t.size(), tr.size())), tr) << t;
-    }
-  }
+  for (int64_t i = 0; i < 3; ++i) expect_between_clip_written(with, labels, "B00000" + std::to_string(i), generate_between_clip(21, i));
   opt.between = -1;
   testing::expect_error([&] { synthesize_corpus(opt); }, {"between clips >= 0", "got -1"});
+  fs::remove_all(plain);
+  fs::remove_all(with);
+}
+
+TEST(Synth, SeatedChangesSitOrStandQuicklyFromRestToRest) {
+  const Body& b = body();
+  for (int64_t i = 0; i < 8; ++i) {
+    SCOPED_TRACE(i);
+    for (bool up : {false, true}) {
+      const Tensor j = seated_change(7, i, up);
+      const int64_t T = j.size(0);
+      EXPECT_GE(T, kSeatedChangeSeconds[0] * kFps + 2 * kSeatedChangeHold);
+      EXPECT_LE(T, kSeatedChangeSeconds[1] * kFps + 2 * kSeatedChangeHold + 1);
+      const float y0 = j.data()[1], y1 = j.data()[(T - 1) * kJoints * 3 + 1];
+      const float stand = b.stand_root_y, seated = up ? y0 : y1, standing = up ? y1 : y0;
+      EXPECT_NEAR(standing, stand, 5e-3) << "realize grounds the feet, which moves the pelvis by < 1 mm";
+      EXPECT_LT(seated, stand - 0.3f) << "the pelvis on the seat";
+      EXPECT_NEAR(j.data()[0], 0.0f, 1e-6);
+      EXPECT_NEAR(j.data()[2], 0.0f, 1e-6);
+      EXPECT_LT(max_bone_deviation(j), 1e-3);
+      EXPECT_GE(min_foot_height(j), -0.01);
+      EXPECT_LT(max_acceleration(j), 0.25);
+    }
+    // Standing up is the same draw played backwards.
+    const Tensor down = seated_change(7, i, false), up = seated_change(7, i, true);
+    const int64_t T = down.size(0), per = kJoints * 3;
+    ASSERT_EQ(up.size(0), T);
+    for (int64_t t = 0; t < T; ++t)
+      EXPECT_NEAR(up.data()[t * per + 1], down.data()[(T - 1 - t) * per + 1], 1e-6) << t;
+  }
+}
+
+TEST(Synth, SeatedBetweenClipsChangePostureInTheirTransitionFrames) {
+  const float stand = body().stand_root_y;
+  auto pelvis_y = [](const BetweenClip& c, int64_t t) { return c.joints.data()[t * kJoints * 3 + 1]; };
+  const auto& firsts = sequential_first_families();
+  const auto& seconds = sequential_second_families();
+  std::set<std::string> befores, afters;
+  for (int64_t i = 0; i < 12; ++i) {
+    SCOPED_TRACE(i);
+    const BetweenClip c = generate_seated_between_clip(4, i);
+    const bool sits = i % 2 == 0;
+    EXPECT_EQ(c.action.family, sits ? "sit_down" : "stand_up");
+    EXPECT_EQ(std::count(firsts.begin(), firsts.end(), c.before.family), 1);
+    EXPECT_EQ(std::count(seconds.begin(), seconds.end(), c.after.family), 1);
+    EXPECT_NE(c.before.family, c.action.family);
+    EXPECT_NE(c.after.family, c.action.family);
+    befores.insert(c.before.family), afters.insert(c.after.family);
+    const int64_t T = c.joints.size(0), blend = kSequentialBlend;
+    EXPECT_LE(T, kMaxFrames);
+    EXPECT_LT(c.action_start, c.action_end);
+    // Seated where the action meets the quick change (after a sit_down at the cross-fade out of
+    // it, before a stand_up at the end of the cross-fade into it), and standing up again within
+    // the transition frames on that side (a neighbour's own frames may crouch, as a squat's).
+    auto highest = [&](int64_t t0, int64_t t1) {
+      float y = -1;
+      for (int64_t t = t0; t < t1; ++t) y = std::max(y, pelvis_y(c, t));
+      return y;
+    };
+    EXPECT_LT(pelvis_y(c, sits ? c.action_end : c.action_start + blend), stand - 0.3f);
+    if (sits) {
+      EXPECT_GE(c.action_start, kOtherActionExtra[0]);
+      EXPECT_LE(c.action_start, kOtherActionExtra[1]);
+      EXPECT_GT(pelvis_y(c, c.action_start), stand - 0.1f) << "standing before sitting down";
+      EXPECT_GT(highest(c.action_end, T), stand - 0.05f) << "up again after it";
+    } else {
+      EXPECT_GE(T - c.action_end - blend, kOtherActionExtra[0]);
+      EXPECT_LE(T - c.action_end - blend, kOtherActionExtra[1]);
+      EXPECT_GT(pelvis_y(c, c.action_end), stand - 0.1f) << "standing after standing up";
+      EXPECT_GT(highest(0, c.action_start), stand - 0.05f) << "standing before the quick sit";
+    }
+    EXPECT_LT(max_bone_deviation(c.joints), 1e-3);
+    EXPECT_GE(min_foot_height(c.joints), -0.01);
+    EXPECT_LT(skating_ratio(c.joints), 0.05);
+    EXPECT_LT(max_acceleration(c.joints), 0.25);
+  }
+  EXPECT_GE(befores.size(), 4u) << "the neighbours vary";
+  EXPECT_GE(afters.size(), 4u);
+  const BetweenClip a = generate_seated_between_clip(4, 5), b = generate_seated_between_clip(4, 5);
+  EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
+
+  // In a corpus: train only, listed after the between clips, every other file kept, the quick
+  // change among the transition frames.
+  const fs::path plain = temp_dir("seated_plain"), with = temp_dir("seated");
+  SynthOptions opt;
+  opt.seed = 21, opt.clips = 48, opt.between = 2, opt.out = plain.string();
+  synthesize_corpus(opt);
+  opt.seated = 2, opt.out = with.string();
+  synthesize_corpus(opt);
+  expect_files_kept(plain, with);
+  expect_train_list_appended(plain, with, 4, "G000000");
+  const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
+  EXPECT_TRUE(labels.at("clips").contains("MB000001")) << "the between clips' labels are kept";
+  for (int64_t i = 0; i < 2; ++i)
+    expect_between_clip_written(with, labels, "G00000" + std::to_string(i), generate_seated_between_clip(21, i));
+  opt.seated = -1;
+  testing::expect_error([&] { synthesize_corpus(opt); }, {"seated clips >= 0", "got -1"});
+  opt.seated = 1, opt.between = 0, opt.two_person = true;
+  testing::expect_error([&] { synthesize_corpus(opt); }, {"--seated", "--two-person"});
   fs::remove_all(plain);
   fs::remove_all(with);
 }
