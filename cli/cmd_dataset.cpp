@@ -35,8 +35,8 @@ void add_dataset(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   synth->add_option("--seated", o->seated, "Also write this many clips of sit_down or stand_up between two standing "
-                    "actions, getting up again or sitting down first in the transition frames, captioned as that "
-                    "action alone, into the train split")
+                    "actions, or of an action after a sit_down or before a stand_up, the change of posture in the "
+                    "transition frames, captioned as that action alone, into the train split")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   synth->add_flag("--two-person", o->two_person, "Write two-person interaction sequences instead");

@@ -44,9 +44,10 @@ struct SynthOptions {
   // captioned as that action), added to the train split after the sequential clips, ids B000000...
   // (mirrors MB000000...). Every other file but the lists and labels is the same with or without.
   int64_t between = 0;
-  // Seated between clips (sequential.h: sit_down or stand_up between two standing actions, the
-  // change of posture in the transition frames), after the between clips, ids G000000... (mirrors
-  // MG000000...), labelled and captioned as between clips. Every other file is kept, as with `between`.
+  // Seated between clips (sequential.h: sit_down or stand_up between two standing actions, or an
+  // action next to a seated neighbour, the change of posture in the transition frames), after the
+  // between clips, ids G000000... (mirrors MG000000...), labelled and captioned as between clips.
+  // Every other file is kept, as with `between`.
   int64_t seated = 0;
   bool two_person = false;
   int64_t train_pairs = 14, val_pairs = 4, test_pairs = 4;

@@ -303,29 +303,34 @@ BetweenClip generate_between_clip(uint64_t seed, int64_t index) {
 }
 
 BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index) {
-  const bool sits = index % 2 == 0;
-  const std::string middle = sits ? "sit_down" : "stand_up";
+  const int kind = static_cast<int>(index % 4);
+  // Kinds 0 and 3 change posture after the action, 1 and 2 before it; 0 and 2 get up, 1 and 3 sit.
+  const bool change_after = kind == 0 || kind == 3, gets_up = kind == 0 || kind == 2;
   const auto& firsts = sequential_first_families();
   const auto& seconds = sequential_second_families();
+  const auto& middles = between_families();
   Rng pick(seed ^ kSeatedPickKey, static_cast<uint64_t>(index));
+  auto draw = [&](const std::vector<std::string>& f) -> std::string {
+    return f[static_cast<size_t>(pick.integer(0, static_cast<int>(f.size()) - 1))];
+  };
   for (int round = 0;; ++round) {
-    PM_CHECK(round < 64, "synth: no ", middle, " fits between two others in ", kMaxFrames, " frames for seated clip ", index);
-    const std::string& a = firsts[static_cast<size_t>(pick.integer(0, static_cast<int>(firsts.size()) - 1))];
-    const std::string& c = seconds[static_cast<size_t>(pick.integer(0, static_cast<int>(seconds.size()) - 1))];
-    if (a == middle || c == middle) continue;
+    PM_CHECK(round < 64, "synth: no seated clip of kind ", kind, " fits in ", kMaxFrames, " frames for seated clip ", index);
+    const std::string m = kind == 0 ? "sit_down" : kind == 1 ? "stand_up" : draw(middles);
+    const std::string a = kind == 2 ? "sit_down" : draw(firsts);
+    const std::string c = kind == 3 ? "stand_up" : draw(seconds);
+    if (a == m || c == m) continue;
     const int64_t e0 = pick.integer(kOtherActionExtra[0], kOtherActionExtra[1]),
                   e1 = pick.integer(kOtherActionExtra[0], kOtherActionExtra[1]);
     for (int k = 0; k < kAttempts; ++k) {
       const uint64_t stream = static_cast<uint64_t>(index) * kAttempts + static_cast<uint64_t>(k);
-      SynthClip mid = generate_family_clip(middle, seed ^ kSeatedActionKey, static_cast<int64_t>(stream));
-      // Getting up after sitting down, or sitting down before standing up.
-      const Tensor change = seated_change(seed ^ kSeatedChangeKey, static_cast<int64_t>(stream), sits);
+      SynthClip mid = generate_family_clip(m, seed ^ kSeatedActionKey, static_cast<int64_t>(stream));
+      const Tensor change = seated_change(seed ^ kSeatedChangeKey, static_cast<int64_t>(stream), gets_up);
       const int64_t tm = mid.joints.size(0), tc = change.size(0), b = kSequentialBlend;
-      if (e0 + tm + tc - b + e1 > kMaxFrames) continue;
+      if (e0 + tm + tc - b + e1 > kMaxFrames || !ends_at_rest(mid.joints)) continue;
       std::optional<Neighbours> n = draw_neighbours(a, seed ^ kSeatedBeforeKey, e0, c, seed ^ kSeatedAfterKey, e1, stream);
       if (!n) continue;
       BetweenClip out;
-      if (sits) {
+      if (change_after) {
         out.joints = join_actions(join_actions(join_actions(n->tail, mid.joints, b), change, b), n->head, b);
         out.action_start = e0;
       } else {

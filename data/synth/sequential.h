@@ -87,16 +87,18 @@ const std::vector<std::string>& between_families();
 // disjoint from every other clip's.
 BetweenClip generate_between_clip(uint64_t seed, int64_t index);
 
-// Seated between clips: sit_down or stand_up between two standing actions, which the clips above
-// never show (a seated end cannot lead into a standing action), though a DoubleTake middle interval
-// of either has standing neighbours. Even indices sit down and then get up again (families.h's
-// seated_change) before the action after; odd ones sit down quickly after the action before, then
-// stand up. The quick change is a transition, as the neighbours' frames are: [action_start,
-// action_end) is the sit_down or stand_up clip's own frames up to the cross-fade out of it, so a
-// sit_down's transition frames after it hold the getting up, a stand_up's before it the sitting
-// down. The neighbours come from sequential_first_families() and sequential_second_families()
-// (neither is the action's family), with 5 to 20 frames beyond their cross-fades, as a between
-// clip's. Streams are disjoint from every other clip's.
+// Seated between clips: actions next to a seated neighbour, which the clips above never show (a
+// seated end cannot lead into a standing action), though DoubleTake's intervals have any
+// neighbours. A quick change of posture (families.h's seated_change) joins the seated and the
+// standing side, among the transition frames, as a neighbour's frames are. By index % 4:
+//   0: sit_down between two standing actions, getting up again after it;
+//   1: stand_up between two standing actions, sitting down quickly before it;
+//   2: an action of between_families() after a sit_down's seated end, getting up before it;
+//   3: an action of between_families() before a stand_up's seated start, sitting down after it.
+// [action_start, action_end) is the action clip's own frames up to the cross-fade out of it; the
+// transition frames are the rest. The other neighbours come from sequential_first_families() and
+// sequential_second_families(), with 5 to 20 frames beyond their cross-fades, as a between clip's;
+// no neighbour is the action's family. Streams are disjoint from every other clip's.
 BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index);
 
 }  // namespace pm::data::synth

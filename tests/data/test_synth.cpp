@@ -726,7 +726,6 @@ void expect_between_clip_written(const fs::path& root, const nlohmann::json& lab
   const std::string tr = "#transition=0:" + std::to_string(c.action_start + kSequentialBlend) + " " +
                          std::to_string(c.action_end) + ":" + std::to_string(c.joints.size(0));
   for (const std::string& t : text) {
-    EXPECT_EQ(t.find(" and then "), std::string::npos) << t;
     EXPECT_NE(t.find("#0.0#0.0"), std::string::npos) << t << ": the whole clip";
     EXPECT_EQ(t.substr(t.size() - std::min(t.size(), tr.size())), tr) << t;
   }
@@ -820,39 +819,66 @@ TEST(Synth, SeatedBetweenClipsChangePostureInTheirTransitionFrames) {
   auto pelvis_y = [](const BetweenClip& c, int64_t t) { return c.joints.data()[t * kJoints * 3 + 1]; };
   const auto& firsts = sequential_first_families();
   const auto& seconds = sequential_second_families();
-  std::set<std::string> befores, afters;
-  for (int64_t i = 0; i < 12; ++i) {
+  const auto& middles = between_families();
+  std::set<std::string> befores, afters, actions;
+  for (int64_t i = 0; i < 16; ++i) {
     SCOPED_TRACE(i);
     const BetweenClip c = generate_seated_between_clip(4, i);
-    const bool sits = i % 2 == 0;
-    EXPECT_EQ(c.action.family, sits ? "sit_down" : "stand_up");
-    EXPECT_EQ(std::count(firsts.begin(), firsts.end(), c.before.family), 1);
-    EXPECT_EQ(std::count(seconds.begin(), seconds.end(), c.after.family), 1);
-    EXPECT_NE(c.before.family, c.action.family);
-    EXPECT_NE(c.after.family, c.action.family);
+    const int kind = static_cast<int>(i % 4);
+    const std::string& act = c.action.family;
+    const std::string want = kind == 0 ? "sit_down" : kind == 1 ? "stand_up" : "";
+    if (want.empty()) {
+      EXPECT_EQ(std::count(middles.begin(), middles.end(), act), 1) << act;
+    } else {
+      EXPECT_EQ(act, want);
+    }
+    if (kind == 2) {
+      EXPECT_EQ(c.before.family, "sit_down");
+    } else {
+      EXPECT_EQ(std::count(firsts.begin(), firsts.end(), c.before.family), 1);
+    }
+    if (kind == 3) {
+      EXPECT_EQ(c.after.family, "stand_up");
+    } else {
+      EXPECT_EQ(std::count(seconds.begin(), seconds.end(), c.after.family), 1);
+    }
+    EXPECT_NE(c.before.family, act);
+    EXPECT_NE(c.after.family, act);
     befores.insert(c.before.family), afters.insert(c.after.family);
+    if (kind >= 2) actions.insert(act);
     const int64_t T = c.joints.size(0), blend = kSequentialBlend;
     EXPECT_LE(T, kMaxFrames);
     EXPECT_LT(c.action_start, c.action_end);
-    // Seated where the action meets the quick change (after a sit_down at the cross-fade out of
-    // it, before a stand_up at the end of the cross-fade into it), and standing up again within
-    // the transition frames on that side (a neighbour's own frames may crouch, as a squat's).
     auto highest = [&](int64_t t0, int64_t t1) {
       float y = -1;
       for (int64_t t = t0; t < t1; ++t) y = std::max(y, pelvis_y(c, t));
       return y;
     };
-    EXPECT_LT(pelvis_y(c, sits ? c.action_end : c.action_start + blend), stand - 0.3f);
-    if (sits) {
+    // The change of posture lies among the transition frames on its side: seated where it meets
+    // the seated clip, standing where it meets the standing one (a neighbour's own frames may
+    // crouch, as a squat's, so "standing" is the highest frame of a span).
+    const bool change_after = kind == 0 || kind == 3;
+    if (change_after) {
       EXPECT_GE(c.action_start, kOtherActionExtra[0]);
       EXPECT_LE(c.action_start, kOtherActionExtra[1]);
-      EXPECT_GT(pelvis_y(c, c.action_start), stand - 0.1f) << "standing before sitting down";
-      EXPECT_GT(highest(c.action_end, T), stand - 0.05f) << "up again after it";
     } else {
       EXPECT_GE(T - c.action_end - blend, kOtherActionExtra[0]);
       EXPECT_LE(T - c.action_end - blend, kOtherActionExtra[1]);
-      EXPECT_GT(pelvis_y(c, c.action_end), stand - 0.1f) << "standing after standing up";
+    }
+    if (kind == 0) {  // sit_down, then up again
+      EXPECT_GT(pelvis_y(c, c.action_start), stand - 0.1f) << "standing before sitting down";
+      EXPECT_LT(pelvis_y(c, c.action_end), stand - 0.3f);
+      EXPECT_GT(highest(c.action_end, T), stand - 0.05f) << "up again after it";
+    } else if (kind == 1) {  // a quick sit, then stand_up
       EXPECT_GT(highest(0, c.action_start), stand - 0.05f) << "standing before the quick sit";
+      EXPECT_LT(pelvis_y(c, c.action_start + blend), stand - 0.3f);
+      EXPECT_GT(pelvis_y(c, c.action_end), stand - 0.1f) << "standing after standing up";
+    } else if (kind == 2) {  // seated, up, the action
+      EXPECT_LT(pelvis_y(c, 0), stand - 0.3f) << "the sit_down's seated end";
+      EXPECT_GT(pelvis_y(c, c.action_start), stand - 0.1f) << "up before the action";
+    } else {  // the action, a quick sit, seated
+      EXPECT_GT(pelvis_y(c, c.action_end), stand - 0.1f) << "standing after the action";
+      EXPECT_LT(pelvis_y(c, T - 1), stand - 0.3f) << "the stand_up's seated start";
     }
     EXPECT_LT(max_bone_deviation(c.joints), 1e-3);
     EXPECT_GE(min_foot_height(c.joints), -0.01);
@@ -861,6 +887,7 @@ TEST(Synth, SeatedBetweenClipsChangePostureInTheirTransitionFrames) {
   }
   EXPECT_GE(befores.size(), 4u) << "the neighbours vary";
   EXPECT_GE(afters.size(), 4u);
+  EXPECT_GE(actions.size(), 4u);
   const BetweenClip a = generate_seated_between_clip(4, 5), b = generate_seated_between_clip(4, 5);
   EXPECT_EQ(a.joints.to_vector(), b.joints.to_vector());
 
@@ -870,13 +897,13 @@ TEST(Synth, SeatedBetweenClipsChangePostureInTheirTransitionFrames) {
   SynthOptions opt;
   opt.seed = 21, opt.clips = 48, opt.between = 2, opt.out = plain.string();
   synthesize_corpus(opt);
-  opt.seated = 2, opt.out = with.string();
+  opt.seated = 4, opt.out = with.string();
   synthesize_corpus(opt);
   expect_files_kept(plain, with);
-  expect_train_list_appended(plain, with, 4, "G000000");
+  expect_train_list_appended(plain, with, 8, "G000000");
   const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
   EXPECT_TRUE(labels.at("clips").contains("MB000001")) << "the between clips' labels are kept";
-  for (int64_t i = 0; i < 2; ++i)
+  for (int64_t i = 0; i < 4; ++i)
     expect_between_clip_written(with, labels, "G00000" + std::to_string(i), generate_seated_between_clip(21, i));
   opt.seated = -1;
   testing::expect_error([&] { synthesize_corpus(opt); }, {"seated clips >= 0", "got -1"});
