@@ -61,7 +61,7 @@ ClassifierResult train_classifier(const ClassifierTrainOptions& opt) {
   std::set<std::string> classes;
   for (const auto& [id, f] : fam) {
     PM_CHECK(f.find('+') == std::string::npos, "train classifier: ", fam_path, " lists clip ", id, " as '", f,
-             "', a clip of several actions (dataset synth --sequential or --between); the classifier learns one action "
+             "', a clip of several actions (dataset synth --sequential, --between or --seated); the classifier learns one action "
              "per clip: train it on a corpus written without them");
     classes.insert(f);
   }

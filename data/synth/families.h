@@ -53,9 +53,10 @@ struct LocomotionOptions {
 SynthClip generate_family_clip(const std::string& family, uint64_t seed, int64_t index, const LocomotionOptions& loco);
 
 // A quick change between standing and sitting, held only kSeatedChangeHold frames at rest at each
-// end, the move itself kSeatedChangeSeconds long (faster than a sit_down clip's 1.2 to 2.2 s): the transition that lets a seated action lead into a standing one, or a
-// standing one into stand_up (sequential.h's seated between clips). (T, 22, 3) from the origin
-// facing +Z, as a clip's joints; sitting down unless `stand_up`. Its own stream (seed, index).
+// end, the move itself kSeatedChangeSeconds long (faster than a sit_down clip's 1.2 to 2.2 s): the
+// transition that lets a seated action lead into a standing one, or a standing one into stand_up
+// (sequential.h's seated between clips). (T, 22, 3) from the origin facing +Z, as a clip's joints;
+// sitting down unless `stand_up`. Its own stream (seed, index).
 constexpr float kSeatedChangeSeconds[2] = {0.9f, 1.3f};
 constexpr int kSeatedChangeHold = 2;
 Tensor seated_change(uint64_t seed, int64_t index, bool stand_up);

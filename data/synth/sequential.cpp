@@ -290,7 +290,8 @@ BetweenClip generate_between_clip(uint64_t seed, int64_t index) {
       SynthClip mid = generate_family_clip(m, seed ^ kBetweenActionKey, static_cast<int64_t>(stream));
       const int64_t tm = mid.joints.size(0);
       if (e0 + tm + e1 > kMaxFrames || !ends_at_rest(mid.joints)) continue;
-      std::optional<Neighbours> n = draw_neighbours(a, seed ^ kBetweenBeforeKey, e0, c, seed ^ kBetweenAfterKey, e1, stream);
+      std::optional<Neighbours> n =
+          draw_neighbours(a, seed ^ kBetweenBeforeKey, e0, c, seed ^ kBetweenAfterKey, e1, stream);
       if (!n) continue;
       BetweenClip out;
       out.joints = join_actions(join_actions(n->tail, mid.joints, kSequentialBlend), n->head, kSequentialBlend);
@@ -314,7 +315,8 @@ BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index) {
     return f[static_cast<size_t>(pick.integer(0, static_cast<int>(f.size()) - 1))];
   };
   for (int round = 0;; ++round) {
-    PM_CHECK(round < 64, "synth: no seated clip of kind ", kind, " fits in ", kMaxFrames, " frames for seated clip ", index);
+    PM_CHECK(round < 64, "synth: no seated clip of kind ", kind, " fits in ", kMaxFrames, " frames for seated clip ",
+             index);
     const std::string m = kind == 0 ? "sit_down" : kind == 1 ? "stand_up" : draw(middles);
     const std::string a = kind == 2 ? "sit_down" : draw(firsts);
     const std::string c = kind == 3 ? "stand_up" : draw(seconds);
@@ -327,7 +329,8 @@ BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index) {
       const Tensor change = seated_change(seed ^ kSeatedChangeKey, static_cast<int64_t>(stream), gets_up);
       const int64_t tm = mid.joints.size(0), tc = change.size(0), b = kSequentialBlend;
       if (e0 + tm + tc - b + e1 > kMaxFrames || !ends_at_rest(mid.joints)) continue;
-      std::optional<Neighbours> n = draw_neighbours(a, seed ^ kSeatedBeforeKey, e0, c, seed ^ kSeatedAfterKey, e1, stream);
+      std::optional<Neighbours> n =
+          draw_neighbours(a, seed ^ kSeatedBeforeKey, e0, c, seed ^ kSeatedAfterKey, e1, stream);
       if (!n) continue;
       BetweenClip out;
       if (change_after) {

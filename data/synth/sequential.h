@@ -93,10 +93,12 @@ BetweenClip generate_between_clip(uint64_t seed, int64_t index);
 // standing side, among the transition frames, as a neighbour's frames are. By index % 4:
 //   0: sit_down between two standing actions, getting up again after it;
 //   1: stand_up between two standing actions, sitting down quickly before it;
-//   2: an action of between_families() after a sit_down's seated end, getting up before it;
-//   3: an action of between_families() before a stand_up's seated start, sitting down after it.
-// [action_start, action_end) is the action clip's own frames up to the cross-fade out of it; the
-// transition frames are the rest. The other neighbours come from sequential_first_families() and
+//   2: an action of between_families() after the end of a sit_down, getting up before it;
+//   3: an action of between_families() before the start of a stand_up, sitting down after it.
+// (A sit_down's last 15 to 30 frames, or a stand_up's first, may still hold the end of its own
+// descent or the start of its rise.) [action_start, action_end) is the action clip's own frames up
+// to the cross-fade out of it; the transition frames are [0, action_start + kSequentialBlend) and
+// [action_end, T), as a between clip's. The other neighbours come from sequential_first_families() and
 // sequential_second_families(), with 5 to 20 frames beyond their cross-fades, as a between clip's;
 // no neighbour is the action's family. Streams are disjoint from every other clip's.
 BetweenClip generate_seated_between_clip(uint64_t seed, int64_t index);

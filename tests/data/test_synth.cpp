@@ -708,8 +708,9 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
 }
 
 // A between clip's files and labels in corpus `root`: its family "before+action+after", its
-// action's frames, its mirror, its features, and three captions of the action alone over the whole
-// clip whose transition frames are the neighbours and the cross-fades into them (trans_emb priors).
+// action's frames, its mirror, its features, and three whole-clip captions whose transition frames
+// are the neighbours and the cross-fades into them (trans_emb priors). (That a caption is the
+// action's alone is not checked here: a single action's caption may itself read "... and then stops".)
 void expect_between_clip_written(const fs::path& root, const nlohmann::json& labels, const std::string& id,
                                  const BetweenClip& c) {
   SCOPED_TRACE(id);
@@ -797,7 +798,7 @@ TEST(Synth, SeatedChangesSitOrStandQuicklyFromRestToRest) {
       EXPECT_LE(T, kSeatedChangeSeconds[1] * kFps + 2 * kSeatedChangeHold + 1);
       const float y0 = j.data()[1], y1 = j.data()[(T - 1) * kJoints * 3 + 1];
       const float stand = b.stand_root_y, seated = up ? y0 : y1, standing = up ? y1 : y0;
-      EXPECT_NEAR(standing, stand, 5e-3) << "realize grounds the feet, which moves the pelvis by < 1 mm";
+      EXPECT_NEAR(standing, stand, 5e-3) << "realize grounds the feet, which moves the pelvis by a few mm at most";
       EXPECT_LT(seated, stand - 0.3f) << "the pelvis on the seat";
       EXPECT_NEAR(j.data()[0], 0.0f, 1e-6);
       EXPECT_NEAR(j.data()[2], 0.0f, 1e-6);
@@ -875,7 +876,7 @@ TEST(Synth, SeatedBetweenClipsChangePostureInTheirTransitionFrames) {
       EXPECT_GT(pelvis_y(c, c.action_end), stand - 0.1f) << "standing after standing up";
     } else if (kind == 2) {  // seated, up, the action
       EXPECT_LT(pelvis_y(c, 0), stand - 0.3f) << "the sit_down's seated end";
-      EXPECT_GT(pelvis_y(c, c.action_start), stand - 0.1f) << "up before the action";
+      EXPECT_GT(pelvis_y(c, c.action_start + blend), stand - 0.05f) << "up before the action";
     } else {  // the action, a quick sit, seated
       EXPECT_GT(pelvis_y(c, c.action_end), stand - 0.1f) << "standing after the action";
       EXPECT_LT(pelvis_y(c, T - 1), stand - 0.3f) << "the stand_up's seated start";
