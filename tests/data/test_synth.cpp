@@ -780,7 +780,8 @@ TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
   expect_train_list_appended(plain, with, 6, "B000000");
   const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
   EXPECT_TRUE(labels.at("clips").contains("MS000001")) << "the sequential clips' labels are kept";
-  for (int64_t i = 0; i < 3; ++i) expect_between_clip_written(with, labels, "B00000" + std::to_string(i), generate_between_clip(21, i));
+  for (int64_t i = 0; i < 3; ++i)
+    expect_between_clip_written(with, labels, "B00000" + std::to_string(i), generate_between_clip(21, i));
   opt.between = -1;
   testing::expect_error([&] { synthesize_corpus(opt); }, {"between clips >= 0", "got -1"});
   fs::remove_all(plain);
@@ -798,7 +799,8 @@ TEST(Synth, SeatedChangesSitOrStandQuicklyFromRestToRest) {
       EXPECT_LE(T, kSeatedChangeSeconds[1] * kFps + 2 * kSeatedChangeHold + 1);
       const float y0 = j.data()[1], y1 = j.data()[(T - 1) * kJoints * 3 + 1];
       const float stand = b.stand_root_y, seated = up ? y0 : y1, standing = up ? y1 : y0;
-      EXPECT_NEAR(standing, stand, 5e-3) << "realize grounds the feet, which moves the pelvis by a few mm at most";
+      // realize grounds the feet, which moves the pelvis by 0.3 mm here.
+      EXPECT_NEAR(standing, stand, 1e-3);
       EXPECT_LT(seated, stand - 0.3f) << "the pelvis on the seat";
       EXPECT_NEAR(j.data()[0], 0.0f, 1e-6);
       EXPECT_NEAR(j.data()[2], 0.0f, 1e-6);
