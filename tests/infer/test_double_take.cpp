@@ -320,10 +320,12 @@ TEST_F(DoubleTake, TheTwoCopiesOfEachHandshakeAreIdenticalAfterTheFirstTake) {
   infer::double_take(*model_, iv, o);
   for (int64_t i = 1; i < 4; ++i) {
     for (int64_t j = 0; j < 20; ++j)
-      for (int64_t f = 0; f < 263; ++f)
-        if (f < 67 || f >= 193)
+      for (int64_t f = 0; f < 263; ++f) {
+        if (f < 67 || f >= 193) {
           ASSERT_EQ(rows.data()[((i - 1) * 100 + len[i - 1] - 20 + j) * 263 + f], rows.data()[(i * 100 + j) * 263 + f])
               << "transition " << i << " frame " << j;
+        }
+      }
     const std::vector<float> prev = heading_free(rows.data() + (i - 1) * 100 * 263, len[i - 1], mean, std);
     const std::vector<float> cur = heading_free(rows.data() + i * 100 * 263, 20, mean, std);
     EXPECT_LT(max_abs_diff(std::vector<float>(prev.end() - 20 * 126, prev.end()), cur), 1e-4f) << "transition " << i;
