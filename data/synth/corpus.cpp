@@ -193,19 +193,18 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
     std::vector<FrameRange> ranges(caps.size());
     const int64_t frames = clip.joints.size(0);
     if (opt.transitions) {
-      // Two sub-clips, as BABEL's "action + transition" and "transition + action" items, which share
-      // one transition segment as BABEL's do: the first action's last `ext` frames (5 to 20; the last 5
-      // at rest) and the cross-fade, 15 to 30 frames, about a DoubleTake handshake. The first
-      // sub-clip ends where the cross-fade does, the second starts where the segment does: the same
-      // frames end one and start the other, as a handshake ends one interval and starts the next.
+      // Two sub-clips, as BABEL's "action + transition" and "transition + action" items: each action
+      // under its own caption with the frames around the cross-fade (the blend and `ext` more on
+      // each side, 15 to 30 frames, about a DoubleTake handshake) at its end or start.
       Rng ext_rng(opt.seed ^ kTransitionKey, static_cast<uint64_t>(i));
       const int64_t ext = ext_rng.integer(kOtherActionExtra[0], kOtherActionExtra[1]);
       const int64_t s = clip.switch_frame;
-      const int64_t from = std::max<int64_t>(0, s - ext), to = s + kSequentialBlend;
+      // Their transition frames are the cross-fade and the other action's.
+      const int64_t end1 = std::min(frames, s + kSequentialBlend + ext), start2 = std::max<int64_t>(0, s - ext);
       caps.push_back(make_captions(clip.first, cap_rng, 1)[0]);
-      ranges.push_back({0, to, {{from, to}}});
+      ranges.push_back({0, end1, {{s, end1}}});
       caps.push_back(make_captions(clip.second, cap_rng, 1)[0]);
-      ranges.push_back({from, frames, {{from, to}}});
+      ranges.push_back({start2, frames, {{start2, s + kSequentialBlend}}});
     }
     const std::string base = "S" + clip_id(i);
     for (int m = 0; m < copies; ++m) {
@@ -225,12 +224,10 @@ void write_sequential(const SynthOptions& opt, std::string& train_list, std::str
 
 // Between clips' files (ids <prefix>000000..., mirrors M<prefix>000000...), listed and labelled as
 // write_sequential's: each captioned as its middle action alone. `n` clips of `generate`, their
-// captions drawn from streams keyed by `caption_key`; `rest_tail`: the captions end with the cross-fade
-// out of the action, the frames before it flagged (otherwise: the whole clip, the next action's frames
-// flagged, as the seated clips', whose change of posture lies there).
+// captions drawn from streams keyed by `caption_key`.
 void write_between(const SynthOptions& opt, int64_t n, const std::string& prefix, uint64_t caption_key,
-                   BetweenClip (*generate)(uint64_t, int64_t), bool rest_tail, std::string& train_list,
-                   std::string& families, std::vector<std::string>& labels_out) {
+                   BetweenClip (*generate)(uint64_t, int64_t), std::string& train_list, std::string& families,
+                   std::vector<std::string>& labels_out) {
   const fs::path root(opt.out);
   const int copies = opt.mirrors ? 2 : 1;
   std::vector<std::string> labels(n * copies), family(n);
@@ -240,17 +237,9 @@ void write_between(const SynthOptions& opt, int64_t n, const std::string& prefix
     Rng cap_rng(opt.seed ^ kCaptionKey ^ caption_key, static_cast<uint64_t>(i));
     const std::vector<std::string> caps = make_captions(clip.action, cap_rng, 3);
     const int64_t frames = clip.joints.size(0);
-    // The transition frames at the start: the neighbour's and the cross-fade into the action.
-    const int64_t in_end = clip.action_start + kSequentialBlend, out_end = clip.action_end + kSequentialBlend;
-    FrameRange range{0, 0, {{0, in_end}, {clip.action_end, frames}}};  // whole clip, the next action's frames last
-    if (rest_tail) {
-      // Captions ending where the cross-fade out of the action does, whose last transition frames are,
-      // as in the two-action clips' sub-clips, the action's own last frames (as many as the clip has
-      // of the next action past the cross-fade, 5 to 20; the last 5 at rest) and the cross-fade.
-      const int64_t out_from = std::max(in_end, clip.action_end - (frames - out_end));
-      range = FrameRange{0, out_end, {{0, in_end}, {out_from, out_end}}};
-    }
-    const std::vector<FrameRange> ranges(caps.size(), range);
+    // Whole-clip captions whose transition frames are the neighbours and the cross-fades into them.
+    const std::vector<FrameRange> ranges(
+        caps.size(), FrameRange{0, 0, {{0, clip.action_start + kSequentialBlend}, {clip.action_end, frames}}});
     const std::string base = prefix + clip_id(i);
     for (int m = 0; m < copies; ++m) {
       const std::string id = (m ? "M" : "") + base;
@@ -311,10 +300,9 @@ void write_single(const SynthOptions& opt, const ProgressFn& progress) {
     }
   }
   if (opt.sequential > 0) write_sequential(opt, lists[0], fam, labels);
-  if (opt.between > 0)
-    write_between(opt, opt.between, "B", kBetweenKey, generate_between_clip, true, lists[0], fam, labels);
+  if (opt.between > 0) write_between(opt, opt.between, "B", kBetweenKey, generate_between_clip, lists[0], fam, labels);
   if (opt.seated > 0)
-    write_between(opt, opt.seated, "G", kSeatedKey, generate_seated_between_clip, false, lists[0], fam, labels);
+    write_between(opt, opt.seated, "G", kSeatedKey, generate_seated_between_clip, lists[0], fam, labels);
   write_text(root / "train.txt", lists[0]);
   write_text(root / "val.txt", lists[1]);
   write_text(root / "test.txt", lists[2]);

@@ -708,15 +708,11 @@ TEST(Synth, SequentialClipsGoToTrainOnlyAndLeaveTheRestOfTheCorpusAsItWas) {
 }
 
 // A between clip's files and labels in corpus `root`: its family "before+action+after", its
-// action's frames, its mirror, its features, and three captions with transition frames (trans_emb
-// priors). With `rest_tail` they end with the cross-fade out of the action, and their transition frames
-// are the neighbour's and the cross-fade into the action, then as many of the action's own last frames
-// as the clip has of the next action past the cross-fade and the cross-fade out; otherwise they are
-// whole-clip captions whose transition frames are the neighbours and the cross-fades into them. (That
-// a caption is the action's alone is not checked here: a single action's caption may itself read
-// "... and then stops".)
+// action's frames, its mirror, its features, and three whole-clip captions whose transition frames
+// are the neighbours and the cross-fades into them (trans_emb priors). (That a caption is the
+// action's alone is not checked here: a single action's caption may itself read "... and then stops".)
 void expect_between_clip_written(const fs::path& root, const nlohmann::json& labels, const std::string& id,
-                                 const BetweenClip& c, bool rest_tail) {
+                                 const BetweenClip& c) {
   SCOPED_TRACE(id);
   const nlohmann::json& l = labels.at("clips").at(id);
   EXPECT_EQ(l.at("family"), c.before.family + "+" + c.action.family + "+" + c.after.family);
@@ -728,21 +724,12 @@ void expect_between_clip_written(const fs::path& root, const nlohmann::json& lab
   EXPECT_EQ(feats.shape(), (Shape{c.joints.size(0) - 1, kFeatures}));
   const auto text = lines(root / "texts" / (id + ".txt"));
   ASSERT_EQ(text.size(), 3u);
-  const int64_t frames = c.joints.size(0), out_end = c.action_end + kSequentialBlend;
-  const int64_t rest = frames - out_end;  // the next action's frames past the cross-fade
-  if (rest_tail) {
-    EXPECT_GE(rest, kOtherActionExtra[0]);
-    EXPECT_LE(rest, kOtherActionExtra[1]);
-    EXPECT_GE(c.action_end - rest, c.action_start + kSequentialBlend) << "the two transitions overlap";
+  const std::string tr = "#transition=0:" + std::to_string(c.action_start + kSequentialBlend) + " " +
+                         std::to_string(c.action_end) + ":" + std::to_string(c.joints.size(0));
+  for (const std::string& t : text) {
+    EXPECT_NE(t.find("#0.0#0.0"), std::string::npos) << t << ": the whole clip";
+    EXPECT_EQ(t.substr(t.size() - std::min(t.size(), tr.size())), tr) << t;
   }
-  char times[64];
-  std::snprintf(times, sizeof times, "#0.005#%.3f#", (static_cast<double>(out_end) + 0.1) / kFps);
-  const std::string range = rest_tail ? times : "#0.0#0.0#";
-  const std::string tr = "transition=0:" + std::to_string(c.action_start + kSequentialBlend) + " " +
-                         (rest_tail ? std::to_string(c.action_end - rest) + ":" + std::to_string(out_end)
-                                    : std::to_string(c.action_end) + ":" + std::to_string(frames));
-  for (const std::string& t : text)
-    EXPECT_EQ(t.substr(t.size() - std::min(t.size(), range.size() + tr.size())), range + tr) << t;
 }
 
 TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
@@ -794,7 +781,7 @@ TEST(Synth, BetweenClipsShowAnActionBetweenTwoOthersCaptionedAsItAlone) {
   const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
   EXPECT_TRUE(labels.at("clips").contains("MS000001")) << "the sequential clips' labels are kept";
   for (int64_t i = 0; i < 3; ++i)
-    expect_between_clip_written(with, labels, "B00000" + std::to_string(i), generate_between_clip(21, i), true);
+    expect_between_clip_written(with, labels, "B00000" + std::to_string(i), generate_between_clip(21, i));
   opt.between = -1;
   testing::expect_error([&] { synthesize_corpus(opt); }, {"between clips >= 0", "got -1"});
   fs::remove_all(plain);
@@ -920,8 +907,7 @@ TEST(Synth, SeatedBetweenClipsChangePostureInTheirTransitionFrames) {
   const nlohmann::json labels = nlohmann::json::parse(slurp(with / "labels.json"));
   EXPECT_TRUE(labels.at("clips").contains("MB000001")) << "the between clips' labels are kept";
   for (int64_t i = 0; i < 4; ++i)
-    expect_between_clip_written(with, labels, "G00000" + std::to_string(i), generate_seated_between_clip(21, i),
-                                false);
+    expect_between_clip_written(with, labels, "G00000" + std::to_string(i), generate_seated_between_clip(21, i));
   opt.seated = -1;
   testing::expect_error([&] { synthesize_corpus(opt); }, {"seated clips >= 0", "got -1"});
   opt.seated = 1, opt.between = 0, opt.two_person = true;
@@ -959,9 +945,8 @@ TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
       const auto before = lines(seq / "texts" / (name + ".txt")), text = lines(tr / "texts" / (name + ".txt"));
       ASSERT_EQ(text.size(), 5u) << name;
       EXPECT_TRUE(std::equal(before.begin(), before.end(), text.begin())) << name;  // the whole clip's three
-      // Line 4: the first action, to the end of the cross-fade; line 5: from `ext` frames before it
-      // to the end, ext in [5, 20]. Both flag the same transition segment: the first action's last
-      // `ext` frames and the cross-fade.
+      // Line 4: the first action, to `ext` frames past the cross-fade; line 5: from `ext` frames
+      // before it to the end; ext in [5, 20], the same in both.
       auto field = [](const std::string& l, int k) {
         size_t a = 0;
         for (int j = 0; j < k; ++j) a = l.find('#', a) + 1;
@@ -970,19 +955,14 @@ TEST(Synth, TransitionSubClipsCaptionEachActionWithTheFramesAroundTheSwitch) {
       const int64_t end_a = static_cast<int64_t>(std::trunc(std::stod(field(text[3], 3)) * kFps));
       const int64_t from_b = static_cast<int64_t>(std::trunc(std::stod(field(text[4], 2)) * kFps));
       EXPECT_EQ(std::stod(field(text[3], 2)), 0.005) << name;
-      EXPECT_EQ(end_a, s + kSequentialBlend) << name;
-      const int64_t ext = s - from_b;
-      EXPECT_GE(ext, kOtherActionExtra[0]) << name;
-      EXPECT_LE(ext, kOtherActionExtra[1]) << name;
+      const int64_t ext = end_a - s - kSequentialBlend;
+      EXPECT_GE(ext, 5) << name;
+      EXPECT_LE(ext, 20) << name;
+      EXPECT_EQ(from_b, s - ext) << name;
       EXPECT_EQ(static_cast<int64_t>(std::trunc(std::stod(field(text[4], 3)) * kFps)), frames) << name;
-      const std::string segment = "transition=" + std::to_string(from_b) + ":" + std::to_string(end_a);
-      EXPECT_EQ(field(text[3], 4), segment) << name;
-      EXPECT_EQ(field(text[4], 4), segment) << name;
-      // The segment ends the first action, at rest over the 5 frames before the cross-fade
-      // (ends_at_rest: its last 15 frames, the cross-fade's 10 and 5 before it).
-      const float* r0 = c.joints.data() + (s - 6) * kJoints * 3;
-      const float* r1 = c.joints.data() + (s - 1) * kJoints * 3;
-      EXPECT_LT(std::hypot(r1[0] - r0[0], r1[2] - r0[2]), 5 * kRestSpeed / kFps + 1e-5) << name;
+      // Each one's transition frames: the cross-fade and the other action's.
+      EXPECT_EQ(field(text[3], 4), "transition=" + std::to_string(s) + ":" + std::to_string(end_a)) << name;
+      EXPECT_EQ(field(text[4], 4), "transition=" + std::to_string(from_b) + ":" + std::to_string(s + kSequentialBlend)) << name;
       EXPECT_EQ(text[3].find(" and then "), std::string::npos) << text[3];
       EXPECT_EQ(text[4].find(" and then "), std::string::npos) << text[4];
       // The loader makes each a sub-clip item of its own caption (the features have frames − 1 rows).
