@@ -121,8 +121,8 @@ def main():
 
     for m in METHODS[1:]:
         print(f"{m}: middle intervals naive gets right and {m} does not")
-        causes = collections.Counter()
-        lost = gained = seated_start = 0
+        causes = collections.Counter()  # of the lost intervals
+        seated_start = 0
         by_prev = collections.defaultdict(lambda: [0, 0, 0])  # family before -> middle intervals, lost, gained
         for s in range(S):
             texts, own, _ = seqs[m][s]
@@ -130,16 +130,14 @@ def main():
             for k in range(1, K - 1):
                 (y, turn, speed), (yn, turn_n, speed_n) = own[k], naive_own[k]
                 was, now = right["naive"][s * K + k], right[m][s * K + k]
+                lost, gained = bool(was and not now), bool(now and not was)
                 prev = by_prev[family(texts[k - 1])]
-                prev[0] += 1
-                prev[1] += bool(was and not now)
-                prev[2] += bool(now and not was)
-                gained += bool(now and not was)
-                seated_start += seated(y[0]) and not seated(yn[0])
-                if not (was and not now):
+                prev[0], prev[1], prev[2] = prev[0] + 1, prev[1] + lost, prev[2] + gained
+                starts_seated = seated(y[0]) and not seated(yn[0])
+                seated_start += starts_seated
+                if not lost:
                     continue
-                lost += 1
-                cause = ("posture" if (seated(y[0]) and not seated(yn[0])) or (seated(y[-1]) and not seated(yn[-1]))
+                cause = ("posture" if starts_seated or (seated(y[-1]) and not seated(yn[-1]))
                          else "turn" if turn > turn_n + a.turn
                          else "speed" if abs(speed - speed_n) > a.speed else "")
                 causes[cause or "none"] += 1
@@ -147,6 +145,7 @@ def main():
                       f"before {family(texts[k + 1]):15s} {len(y):3d} frames, pelvis {y[0]:.2f}/{y.min():.2f}/"
                       f"{y[-1]:.2f} m, turns {turn:3.0f}°, {speed:.2f} m/s (naive {yn[0]:.2f}/{yn.min():.2f}/"
                       f"{yn[-1]:.2f}, {turn_n:3.0f}°, {speed_n:.2f})" + (f"  {cause}" if cause else ""))
+        lost, gained = sum(v[1] for v in by_prev.values()), sum(v[2] for v in by_prev.values())
         print(f"  {lost} lost, {gained} gained; causes of the lost: {causes['posture']} posture, {causes['turn']} turn, "
               f"{causes['speed']} speed, {causes['none']} none of these")
         print(f"  {seated_start} middle intervals start seated where naive's do not; {sits_in_handshakes(m)} of "
