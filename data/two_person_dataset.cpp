@@ -12,6 +12,7 @@
 #include "data/humanml_dataset.h"
 #include "data/motion_repr.h"
 #include "data/npy.h"
+#include "data/quaternion.h"
 #include "data/skeleton.h"
 #include "tensor/check.h"
 #include "tensor/ops.h"
@@ -25,26 +26,26 @@ namespace fs = std::filesystem;
 
 namespace {
 
-using Vec3 = std::array<float, 3>;
+using V3f = std::array<float, 3>;
 
 // torch.nn.functional.normalize: x / max(‖x‖, 1e-12).
-Vec3 normalized(const Vec3& v) {
+V3f normalized(const V3f& v) {
   const float n = std::max(std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), 1e-12f);
   return {v[0] / n, v[1] / n, v[2] / n};
 }
 
-Vec3 cross(const Vec3& a, const Vec3& b) {
+V3f cross(const V3f& a, const V3f& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
 
 }  // namespace
 
 std::array<float, 9> rotation_6d_to_matrix(const std::array<float, 6>& d6) {
-  const Vec3 a1 = {d6[0], d6[1], d6[2]}, a2 = {d6[3], d6[4], d6[5]};
-  const Vec3 b1 = normalized(a1);
+  const V3f a1 = {d6[0], d6[1], d6[2]}, a2 = {d6[3], d6[4], d6[5]};
+  const V3f b1 = normalized(a1);
   const float dot = b1[0] * a2[0] + b1[1] * a2[1] + b1[2] * a2[2];
-  const Vec3 b2 = normalized({a2[0] - dot * b1[0], a2[1] - dot * b1[1], a2[2] - dot * b1[2]});
-  const Vec3 b3 = cross(b1, b2);
+  const V3f b2 = normalized({a2[0] - dot * b1[0], a2[1] - dot * b1[1], a2[2] - dot * b1[2]});
+  const V3f b3 = cross(b1, b2);
   return {b1[0], b1[1], b1[2], b2[0], b2[1], b2[2], b3[0], b3[1], b3[2]};
 }
 
@@ -89,6 +90,39 @@ Tensor place_person1(const Tensor& p1_joints, const Tensor& canon0, const Tensor
   float* q = out.data();
   for (int64_t n = 0; n < p1_joints.numel() / 3; ++n, p += 3, q += 3)
     for (int i = 0; i < 3; ++i) q[i] = M[3 * i] * p[0] + M[3 * i + 1] * p[1] + M[3 * i + 2] * p[2] + d[i];
+  return out;
+}
+
+std::array<Tensor, 2> canon_frames_at(const Tensor& canon0, const Tensor& canon1, const RootPose& root0,
+                                      const RootPose& root1) {
+  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues,
+           "canon_frames_at: expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(),
+           " and ", canon1.shape());
+  const CanonPose c0 = decode_canon(canon0), c1 = decode_canon(canon1);
+  auto mat = [](const std::array<float, 9>& r) {
+    Mat3 m;
+    for (int i = 0; i < 9; ++i) m[static_cast<size_t>(i)] = r[static_cast<size_t>(i)];
+    return m;
+  };
+  auto ground = [](const RootPose& r) { return Vec3{r.position[0], 0.0, r.position[2]}; };
+  const Mat3 R0 = mat(c0.rotation), R1 = mat(c1.rotation);
+  const Vec3 t0 = {c0.translation[0], c0.translation[1], c0.translation[2]};
+  const Vec3 t1 = {c1.translation[0], c1.translation[1], c1.translation[2]};
+  // A window's decoded person p is its whole motion's frames from k moved by A_p⁻¹ (A_p: the
+  // frame-k heading, qinv(r_p[k]) as recover_from_ric applies it, and position x_p).
+  const Mat3 A0 = quat_to_matrix(qinv(root0.rotation)), A1 = quat_to_matrix(qinv(root1.rotation));
+  const Mat3 M = matmul(R0, transpose(R1));
+  const Mat3 M2 = matmul(transpose(A0), matmul(M, A1));
+  const Vec3 d2 = matvec(transpose(A0), matvec(M, ground(root1)) + (t1 - t0) - ground(root0));
+  const Mat3 R1n = matmul(transpose(M2), R0);  // so that R0 · R1nᵀ = M2
+  const Vec3 centre = 0.5 * (t0 + t1);
+  const Vec3 t0n = centre - 0.5 * d2, t1n = centre + 0.5 * d2;
+  std::array<Tensor, 2> out = {canon0.clone(), canon1.clone()};
+  float* f0 = out[0].data();  // person 0 keeps its rotation numbers
+  f0[2] = static_cast<float>(t0n[0] / kCanonScale), f0[3] = static_cast<float>(t0n[2] / kCanonScale);
+  float* f1 = out[1].data();
+  f1[0] = static_cast<float>(R1n[0] / kCanonScale), f1[1] = static_cast<float>(R1n[2] / kCanonScale);
+  f1[2] = static_cast<float>(t1n[0] / kCanonScale), f1[3] = static_cast<float>(t1n[2] / kCanonScale);
   return out;
 }
 
@@ -205,6 +239,12 @@ TwoPersonDataset::TwoPersonDataset(const std::string& root, const std::vector<st
         ++skipped_;
         continue;
       }
+      for (int p = 0; p < 2; ++p) {
+        std::vector<Quat> rot;
+        std::vector<std::array<double, 3>> pos;
+        recover_root(s.motion[p].data(), s.motion[p].size(0), rot, pos);
+        for (size_t k = 0; k < rot.size(); ++k) s.root[p].push_back({rot[k], pos[k]});
+      }
       for (Tensor& m : s.motion) normalize_frames(m, mean_, std_);
       seqs_.push_back(std::move(s));
     }
@@ -238,6 +278,15 @@ const Tensor& TwoPersonDataset::motion(int64_t seq, int person) const {
   return sequence(seq).motion[person];
 }
 
+std::array<Tensor, 2> TwoPersonDataset::canon_frames(int64_t seq, int64_t offset) const {
+  const Sequence& s = sequence(seq);
+  PM_CHECK(offset >= 0 && offset < s.motion[0].size(0), "TwoPersonDataset: expected a window start in [0, ",
+           s.motion[0].size(0), ") for ", s.name, ", got ", offset);
+  if (offset == 0) return {s.canon[0], s.canon[1]};
+  return canon_frames_at(s.canon[0], s.canon[1], s.root[0][static_cast<size_t>(offset)],
+                         s.root[1][static_cast<size_t>(offset)]);
+}
+
 const Tensor& TwoPersonDataset::canon_frame(int64_t seq, int person) const {
   PM_CHECK(person == 0 || person == 1, "TwoPersonDataset: expected person 0 or 1, got ", person);
   return sequence(seq).canon[person];
@@ -251,7 +300,8 @@ std::vector<int64_t> TwoPersonDataset::epoch_order(uint64_t seed, int64_t epoch)
 
 TwoPersonDataset::Item TwoPersonDataset::get(int64_t index, Generator& rng) const {
   PM_CHECK(index >= 0 && index < size(), "TwoPersonDataset: expected an index in [0, ", size(), "), got ", index);
-  const Sequence& s = seqs_[static_cast<size_t>(index % num_sequences())];
+  const int64_t seq = index % num_sequences();
+  const Sequence& s = seqs_[static_cast<size_t>(seq)];
   const int64_t T = s.motion[0].size(0);
   const int cur = static_cast<int>(uniform_below(rng, 2));
 
@@ -270,11 +320,13 @@ TwoPersonDataset::Item TwoPersonDataset::get(int64_t index, Generator& rng) cons
   item.name = s.name;
   if (!s.captions.empty()) item.caption = s.captions[uniform_below(rng, s.captions.size())];
   Tensor* out[2] = {&item.motion, &item.other_motion};
+  const std::array<Tensor, 2> canon =
+      opt_.canon_at_crop ? canon_frames(seq, offset) : std::array<Tensor, 2>{s.canon[0], s.canon[1]};
   for (int k = 0; k < 2; ++k) {
     const int person = k == 0 ? cur : 1 - cur;
     *out[k] = Tensor::zeros(Shape{1 + padded, kFeatures});  // (1 + T, F)
     float* dst = out[k]->data();
-    std::memcpy(dst, s.canon[person].data(), kFeatures * sizeof(float));
+    std::memcpy(dst, canon[static_cast<size_t>(person)].data(), kFeatures * sizeof(float));
     std::memcpy(dst + kFeatures, s.motion[person].data() + offset * kFeatures,
                 static_cast<size_t>(frames * kFeatures) * sizeof(float));
   }

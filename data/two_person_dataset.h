@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "data/motion_file.h"
+#include "data/quaternion.h"
 #include "tensor/random.h"
 #include "tensor/tensor.h"
 
@@ -51,6 +52,27 @@ CanonPose decode_canon(const Tensor& frame);
 // back to back with it.)
 Tensor place_person1(const Tensor& p1_joints, const Tensor& canon0, const Tensor& canon1);
 
+// A person's root at one frame, as recover_root gives it from un-normalised features: the yaw
+// quaternion r[k] and the position (y: the root height).
+struct RootPose {
+  Quat rotation;
+  std::array<double, 3> position{};
+};
+
+// The canon frames (F each) of a window that starts at frame k of a pair whose own canon frames
+// (at its frame 0) are canon0 and canon1; root0 and root1 are the persons' roots at frame k. Ours:
+// the original crops windows anywhere in a sequence but always gives them the sequence's frame-0
+// canon, though a window's decoded persons start at the origin facing +z from frame k, so with
+// anyone who has moved or turned by then, the frame places the pair wrongly. Here, with
+// M = R0·R1ᵀ, d = t1 − t0 (the pair's placement), A_p = qinv(r_p[k]) as a matrix and x_p the
+// root's ground position at k, the window's placement is M' = A0ᵀ·M·A1, d' = A0ᵀ·(M·x1 + d − x0);
+// person 0 keeps its rotation numbers and the pair its centre (t0 + t1)/2, so R1' = M'ᵀ·R0 and
+// t0', t1' = centre ∓ d'/2. With k = 0 (identity root, origin) these are the pair's own frames.
+// Decoding the window's two persons and placing person 1 with them gives the whole placed
+// sequence's frames from k, moved rigidly (tested).
+std::array<Tensor, 2> canon_frames_at(const Tensor& canon0, const Tensor& canon1, const RootPose& root0,
+                                      const RootPose& root1);
+
 // ---------------------------------------------------------------------------------------------
 // The dataset.
 
@@ -70,6 +92,9 @@ struct TwoPersonOptions {
   int64_t captions = 5;  // required per sequence in train and validation
   bool mirrored = true;  // also load <seq>_p0_M / _p1_M where present (they share <seq>_p0.txt)
   int64_t max_sequences = 0;  // keep the first N sequences by name, with their mirrors (0: all)
+  // Ours (false: the original): each item's canon frames describe the persons at the window's
+  // first frame (canon_frames_at), not at the sequence's.
+  bool canon_at_crop = false;
   std::string mean_path;  // empty: <root>/Mean.npy (the HumanML3D statistics)
   std::string std_path;   // empty: <root>/Std.npy
   // Given (F each): used instead of any file. A model's own normalisation: the block must see data
@@ -114,11 +139,15 @@ class TwoPersonDataset {
   // Person p's whole motion (T, F), normalised, and its canon frame (F).
   const Tensor& motion(int64_t seq, int person) const;
   const Tensor& canon_frame(int64_t seq, int person) const;
+  // Both persons' canon frames for a window starting at frame `offset` (canon_frames_at; at 0 the
+  // sequence's own frames), whatever canon_at_crop says.
+  std::array<Tensor, 2> canon_frames(int64_t seq, int64_t offset) const;
   const Tensor& mean() const { return mean_; }
   const Tensor& std_dev() const { return std_; }
 
   // Item `index` is sequence index % num_sequences(). Draws: the current person, then the crop
-  // (and for text mode the length), then the caption.
+  // (and for text mode the length), then the caption. The canon frames are the sequence's, or
+  // with canon_at_crop the window's.
   Item get(int64_t index, Generator& rng) const;
   Batch sample_batch(std::span<const int64_t> indices, Generator& rng) const;
   std::vector<int64_t> epoch_order(uint64_t seed, int64_t epoch) const;
@@ -128,6 +157,7 @@ class TwoPersonDataset {
     std::string name;
     Tensor motion[2];  // (T, F) each, normalised
     Tensor canon[2];   // (F) each, the encoded canon frames
+    std::vector<RootPose> root[2];  // each person's root per frame (recover_root, un-normalised)
     std::vector<std::string> captions;
   };
   const Sequence& sequence(int64_t seq) const;

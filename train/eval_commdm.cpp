@@ -31,8 +31,10 @@ struct Windows {
   Tensor z;
   std::vector<int64_t> seq;  // the sequence of each scene
 };
+// With at_crop each window gets the canon frames of its first frame (data::canon_frames_at), else
+// the sequence's.
 Windows stack_windows(const data::TwoPersonDataset& ds, const std::vector<std::pair<int64_t, int64_t>>& at,
-                      int64_t frames) {
+                      int64_t frames, bool at_crop = false) {
   PM_CHECK(!at.empty(), "eval commdm: no sequence has ", frames, " frames");
   Windows w;
   const int64_t S = static_cast<int64_t>(at.size()), F = data::kFeatures;
@@ -40,9 +42,11 @@ Windows stack_windows(const data::TwoPersonDataset& ds, const std::vector<std::p
   for (int64_t s = 0; s < S; ++s) {
     const auto [q, off] = at[static_cast<size_t>(s)];
     w.seq.push_back(q);
+    const std::array<Tensor, 2> canon =
+        at_crop ? ds.canon_frames(q, off) : std::array<Tensor, 2>{ds.canon_frame(q, 0), ds.canon_frame(q, 1)};
     for (int p = 0; p < 2; ++p) {
       float* row = w.z.data() + (p * S + s) * (1 + frames) * F;
-      std::memcpy(row, ds.canon_frame(q, p).data(), sizeof(float) * F);
+      std::memcpy(row, canon[static_cast<size_t>(p)].data(), sizeof(float) * F);
       std::memcpy(row + F, ds.motion(q, p).data() + off * F, sizeof(float) * frames * F);
     }
   }
@@ -50,7 +54,7 @@ Windows stack_windows(const data::TwoPersonDataset& ds, const std::vector<std::p
 }
 
 // Up to `crops` evenly spaced windows of every sequence.
-Windows cut_windows(const data::TwoPersonDataset& ds, int64_t frames, int64_t crops) {
+Windows cut_windows(const data::TwoPersonDataset& ds, int64_t frames, int64_t crops, bool at_crop) {
   std::vector<std::pair<int64_t, int64_t>> at;  // (sequence, offset)
   for (int64_t q = 0; q < ds.num_sequences(); ++q) {
     const int64_t spare = ds.sequence_length(q) - frames;
@@ -58,7 +62,13 @@ Windows cut_windows(const data::TwoPersonDataset& ds, int64_t frames, int64_t cr
     const int64_t n = std::min<int64_t>(crops, spare + 1);
     for (int64_t k = 0; k < n; ++k) at.emplace_back(q, n == 1 ? 0 : spare * k / (n - 1));
   }
-  return stack_windows(ds, at, frames);
+  return stack_windows(ds, at, frames, at_crop);
+}
+
+// Whether a ComMDM was trained with each window's own canon frames (train commdm --canon-at-crop).
+bool trained_canon_at_crop(const nn::ComMdm& m) {
+  const nlohmann::json& e = m.config.extra;
+  return e.is_object() && e.contains("train_commdm") && e["train_commdm"].value("canon_at_crop", false);
 }
 
 // Joints (S, P, T, 22, 3) -> frames [from, T).
@@ -206,8 +216,14 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
     dopt.prefix_frames = opt.frames;
     std::tie(dopt.mean, dopt.std) = infer::model_normalization(m0);
     const data::TwoPersonDataset ds(opt.data, {"validation"}, dopt);
-    const Windows w = cut_windows(ds, opt.frames, opt.crops);
+    // Every method is scored against the same placed ground truth. The canon frames only move
+    // person 1 of a window rigidly, the same for the known frames and the prediction, so MPJPE does
+    // not depend on them; a block reads them, so it gets the frames it was trained with.
+    const Windows w = cut_windows(ds, opt.frames, opt.crops, false);
     const data::MotionFile gt = data::persons_to_motion_file(w.z, 2, ds.mean(), ds.std_dev(), {});
+    data::MotionFile gt_crop;  // the windows with their own canon frames, for blocks trained so
+    if (std::any_of(prefix_models.begin(), prefix_models.end(), [](const auto& m) { return trained_canon_at_crop(*m); }))
+      gt_crop = data::persons_to_motion_file(cut_windows(ds, opt.frames, opt.crops, true).z, 2, ds.mean(), ds.std_dev(), {});
     r.windows = gt.num_samples();
     const Tensor gt_pred = frames_from(gt.joints, opt.prefix);
     mo.frames = opt.frames, mo.prefix = opt.prefix;
@@ -226,9 +242,11 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
       infer::MultiPersonOptions o = mo;
       o.block = block;
       o.progress = progress_from(done);
-      const data::MotionFile pred = infer::complete_prefix(m, gt, o);
+      const bool at_crop = block && trained_canon_at_crop(m);
+      const data::MotionFile pred = infer::complete_prefix(m, at_crop ? gt_crop : gt, o);
       done += per_run;
-      r.prefix.push_back({name, data::mpjpe_windows(frames_from(pred.joints, opt.prefix), gt_pred), since(t0)});
+      const Tensor want = at_crop ? frames_from(gt_crop.joints, opt.prefix) : gt_pred;
+      r.prefix.push_back({name, data::mpjpe_windows(frames_from(pred.joints, opt.prefix), want), since(t0)});
     };
     run(m0, false, "no_block");
     for (size_t i = 0; i < prefix_models.size(); ++i)

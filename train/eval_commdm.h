@@ -10,7 +10,10 @@
 //   no_block       the two frozen priors alone, each completing its own prefix (canon known);
 //   commdm         each prefix-mode ComMDM given (one row per checkpoint, e.g. --max-train runs).
 // Differences from eval_multi: canon + 20 known frames (its sampling script's mask; eval_multi uses
-// canon + 19), and the validation windows are enumerated rather than 1000 random draws.
+// canon + 19), and the validation windows are enumerated rather than 1000 random draws. A block
+// trained with `--canon-at-crop` reads each window's own canon frames (data::canon_frames_at), the
+// others the sequence's, as the original; MPJPE does not depend on which (they move person 1 of a
+// window rigidly, its known frames and its prediction alike).
 //
 // Text to two persons, per interaction family of the corpus (labels.json): `samples` scenes of
 // `frames` frames per family, prompted with the family's captions in turn. Statistics per scene

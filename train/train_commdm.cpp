@@ -78,6 +78,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   data::TwoPersonOptions dopt;
   dopt.mode = opt.mode == "text" ? data::TwoPersonMode::text : data::TwoPersonMode::prefix;
   dopt.max_sequences = opt.max_train;
+  dopt.canon_at_crop = opt.canon_at_crop;
   PM_CHECK(opt.mode == "text" || (opt.prefix >= 0 && opt.prefix < dopt.prefix_frames), "train commdm: the prefix must be in [0, ",
            dopt.prefix_frames, "), got ", opt.prefix);
   std::unique_ptr<nn::ComMdm> model;
@@ -88,6 +89,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
                              {"splits", opt.splits}, {"batch", opt.batch},   {"lr", opt.lr},
                              {"seed", opt.seed}};
   if (opt.canon_weight > 0) settings["canon_weight"] = opt.canon_weight;  // absent: 0, the original's loss
+  if (opt.canon_at_crop) settings["canon_at_crop"] = true;                 // absent: the sequence's frames
+  if (opt.zero_canon_head) settings["zero_canon_head"] = true;             // absent: PyTorch's initialisation
   const Precision prior_precision = parse_precision(opt.prior_precision);
   if (prior_precision != Precision::kFp32) settings["prior_precision"] = opt.prior_precision;  // absent: fp32
   const Precision precision = parse_precision(opt.precision);
@@ -108,6 +111,10 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("precision")) stored["precision"] = "fp32";
     now["canon_weight"] = opt.canon_weight;
     if (!stored.contains("canon_weight")) stored["canon_weight"] = 0.0;
+    now["canon_at_crop"] = opt.canon_at_crop;
+    if (!stored.contains("canon_at_crop")) stored["canon_at_crop"] = false;
+    now["zero_canon_head"] = opt.zero_canon_head;
+    if (!stored.contains("zero_canon_head")) stored["zero_canon_head"] = false;
     const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
         {"func", opt.block.func, have.func},
         {"com_layers", opt.block.layers, have.layers},
@@ -134,6 +141,16 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     }
     Generator init(opt.seed ^ 0xC0FFEE1234567ull);
     model = nn::commdm_from_prior(opt.prior, block, init);
+    if (opt.zero_canon_head) {
+      NoGradGuard no_grad;
+      nn::MultiPersonBlock& mp = *model->multi_person;
+      mp.canon_out->weight.fill_(0.0f), mp.canon_out->bias.fill_(0.0f);
+      if (mp.words != nullptr) {
+        Generator words_init(opt.seed ^ 0x3030C0DEull);
+        const Tensor w = Tensor::randn(mp.words->weight.shape(), words_init);
+        std::copy_n(w.data(), w.numel(), mp.words->weight.data());
+      }
+    }
     if (opt.mode == "prefix") model->config.cond_mask_prob = 1.0f;  // fully unconditional (§5.5)
     model->com_config.prior = model->config;
     settings["prior"] = opt.prior;

@@ -44,6 +44,17 @@ struct ComMdmTrainOptions {
   // canon frame's 4 numbers (in the diffusion's space, canon_gain applied) to the loss, where the
   // original's masked MSE gives them 4 of (1+T)·263 values' weight.
   double canon_weight = 0;
+  // Ours, not the original's (false, the default): each window's canon frames describe the persons
+  // at the window's first frame (data::canon_frames_at) instead of at the sequence's, so the canon
+  // the block reads and predicts agrees with the motions it sees. Stored in the run's record.
+  bool canon_at_crop = false;
+  // Ours (false: PyTorch's default initialisation, the original's): a fresh run starts canon_out at
+  // zero (the canon prediction starts at 0, the pair's centre, instead of default-initialised
+  // weights' outputs of about ±0.6 in the diffusion's space, six times the corpus's canon numbers)
+  // and, with block_words, the bag-of-words weights at the scale of an embedding (N(0, 1), as
+  // role_emb), not Linear's ±1/√|V|, which left the words twenty times smaller than the other
+  // terms of the canon token. Stored in the run's record.
+  bool zero_canon_head = false;
   int64_t batch = 64;
   int64_t steps = 1000;
   double lr = 1e-4;

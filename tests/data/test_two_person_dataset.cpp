@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "data/motion_repr.h"
 #include "data/npy.h"
 #include "data/synth/corpus.h"
 #include "data/skeleton.h"
@@ -316,13 +317,18 @@ TEST(TwoPersonDataset, ErrorsNameTheFile) {
   expect_error([&] { TwoPersonDataset(root, {"test"}, text); }, {"lab_p0.txt", "text mode needs captions"});
 }
 
+// The procedural two-person corpus (data/synth) in dir: pairs per split, and their mirrors.
+void synth_pairs(const TempDir& dir, uint64_t seed, int64_t train, int64_t val, int64_t test) {
+  synth::SynthOptions opt;
+  opt.seed = seed, opt.two_person = true, opt.out = dir.path.string();
+  opt.train_pairs = train, opt.val_pairs = val, opt.test_pairs = test;
+  synth::synthesize_corpus(opt);
+}
+
 // The reader on the procedural two-person corpus (data/synth): all three splits, both modes.
 TEST(TwoPersonDataset, ReadsTheSynthCorpus) {
   TempDir dir;
-  synth::SynthOptions opt;
-  opt.seed = 5, opt.two_person = true, opt.out = dir.path.string();
-  opt.train_pairs = 4, opt.val_pairs = 1, opt.test_pairs = 1;
-  synth::synthesize_corpus(opt);
+  synth_pairs(dir, 5, 4, 1, 1);
   for (TwoPersonMode mode : {TwoPersonMode::prefix, TwoPersonMode::text}) {
     TwoPersonOptions o;
     o.mode = mode;
@@ -336,6 +342,104 @@ TEST(TwoPersonDataset, ReadsTheSynthCorpus) {
       EXPECT_EQ(it.motion.size(0), mode == TwoPersonMode::prefix ? 81 : 197);
       EXPECT_FALSE(it.caption.empty());  // the corpus annotates every split
     }
+  }
+}
+
+// Person 0's and person 1's joints (T, 22, 3) of sequence q from frame `from`, decoded and person 1
+// placed with the given canon frames.
+std::array<Tensor, 2> placed_pair(const TwoPersonDataset& ds, int64_t q, int64_t from, const std::array<Tensor, 2>& canon) {
+  std::array<Tensor, 2> j;
+  for (int p = 0; p < 2; ++p) {
+    const Tensor& m = ds.motion(q, p);
+    const Tensor raw = denormalize(m.narrow(0, from, m.size(0) - from).clone(), ds.mean(), ds.std_dev());
+    j[static_cast<size_t>(p)] = recover_from_ric(raw);
+  }
+  j[1] = place_person1(j[1], canon[0], canon[1]);
+  return j;
+}
+
+// The largest difference over frames and joint pairs between the distances from person 0's joints
+// to person 1's in the whole placed sequence (from frame k on) and in the window placed with `canon`.
+// Equal distances between all 22 × 22 joint pairs fix the window's placement up to one rigid motion.
+double placement_error(const std::array<Tensor, 2>& whole, const std::array<Tensor, 2>& window, int64_t k) {
+  double worst = 0;
+  auto at = [](const Tensor& j, int64_t t, int64_t a) { return j.data() + (t * kJoints + a) * 3; };
+  auto dist = [](const float* a, const float* b) {
+    return std::hypot(double(a[0]) - b[0], double(a[1]) - b[1], double(a[2]) - b[2]);
+  };
+  for (int64_t t = 0; t < window[0].size(0); ++t)
+    for (int64_t a = 0; a < kJoints; ++a)
+      for (int64_t b = 0; b < kJoints; ++b)
+        worst = std::max(worst, std::abs(dist(at(whole[0], k + t, a), at(whole[1], k + t, b)) -
+                                         dist(at(window[0], t, a), at(window[1], t, b))));
+  return worst;
+}
+
+// canon_frames_at on the procedural corpus (every interaction family, mirrors too): a window that
+// starts at frame k, decoded and placed with the window's canon frames, is the whole placed
+// sequence from k; with the sequence's own frames (the original's) it is not where anyone has moved.
+TEST(Canon, WindowFramesPlaceThePairAsTheWholeSequence) {
+  TempDir dir;
+  synth_pairs(dir, 3, 8, 0, 0);  // one pair of each family
+  TwoPersonOptions o;
+  o.replicas = 1;
+  const TwoPersonDataset ds(dir.path.string(), {"train"}, o);
+  ASSERT_EQ(ds.num_sequences(), 16);
+  double worst_window = 0, worst_original = 0;
+  for (int64_t q = 0; q < ds.num_sequences(); ++q) {
+    const std::array<Tensor, 2> own = {ds.canon_frame(q, 0), ds.canon_frame(q, 1)};
+    const std::array<Tensor, 2> at0 = ds.canon_frames(q, 0);
+    for (int p = 0; p < 2; ++p)
+      for (int64_t f = 0; f < F; ++f) ASSERT_EQ(at0[static_cast<size_t>(p)].data()[f], own[static_cast<size_t>(p)].data()[f]);
+    const std::array<Tensor, 2> whole = placed_pair(ds, q, 0, own);
+    for (int64_t k : {int64_t{1}, int64_t{23}, ds.sequence_length(q) - 20}) {
+      worst_window = std::max(worst_window, placement_error(whole, placed_pair(ds, q, k, ds.canon_frames(q, k)), k));
+      worst_original = std::max(worst_original, placement_error(whole, placed_pair(ds, q, k, own), k));
+    }
+  }
+  // Measured 4e-7 m: the joints are float32, a few metres from the origin. The original's frames
+  // are off by 4.4 m (a pair that walks past each other).
+  EXPECT_LT(worst_window, 1e-5) << worst_window;
+  EXPECT_GT(worst_original, 1.0) << worst_original;
+  // The frames of a pair that has not moved are its own frames.
+  const RootPose still;
+  const std::array<Tensor, 2> same = canon_frames_at(ds.canon_frame(0, 0), ds.canon_frame(0, 1), still, still);
+  for (int p = 0; p < 2; ++p)
+    for (int64_t f = 0; f < kCanonValues; ++f)
+      EXPECT_NEAR(same[static_cast<size_t>(p)].data()[f], ds.canon_frame(0, p).data()[f], 1e-7f);
+  expect_error([&] { ds.canon_frames(0, ds.sequence_length(0)); }, {"window start", "got " + std::to_string(ds.sequence_length(0))});
+}
+
+// With canon_at_crop every item carries its window's canon frames.
+TEST(TwoPersonDataset, CanonAtCropGivesEachItemItsWindowsFrames) {
+  TempDir dir;
+  synth_pairs(dir, 4, 8, 0, 0);
+  for (TwoPersonMode mode : {TwoPersonMode::prefix, TwoPersonMode::text}) {
+    TwoPersonOptions o;
+    o.mode = mode, o.replicas = 2, o.canon_at_crop = true;
+    const TwoPersonDataset ds(dir.path.string(), {"train"}, o);
+    Generator rng(5);
+    int moved = 0;
+    for (int64_t i = 0; i < ds.size(); ++i) {
+      const TwoPersonDataset::Item it = ds.get(i, rng);
+      const int64_t q = i % ds.num_sequences();
+      // The window's offset: where both persons' frames sit in their motions.
+      const Tensor &m = ds.motion(q, it.person_id), &n = ds.motion(q, 1 - it.person_id);
+      const int64_t frames = it.length - 1;
+      int64_t offset = -1;
+      for (int64_t k = 0; k + frames <= m.size(0) && offset < 0; ++k)
+        if (std::equal(m.data() + k * F, m.data() + (k + frames) * F, it.motion.data() + F) &&
+            std::equal(n.data() + k * F, n.data() + (k + frames) * F, it.other_motion.data() + F))
+          offset = k;
+      ASSERT_GE(offset, 0);
+      const std::array<Tensor, 2> want = ds.canon_frames(q, offset);
+      for (int64_t f = 0; f < F; ++f) {
+        ASSERT_EQ(it.motion.data()[f], want[static_cast<size_t>(it.person_id)].data()[f]);
+        ASSERT_EQ(it.other_motion.data()[f], want[static_cast<size_t>(1 - it.person_id)].data()[f]);
+      }
+      moved += offset > 0;
+    }
+    EXPECT_GT(moved, ds.size() / 2);
   }
 }
 

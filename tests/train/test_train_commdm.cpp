@@ -195,6 +195,57 @@ TEST_F(TrainComMdm, CanonWeightAddsTheCanonNumbersErrorAndMustMatchToResume) {
   testing::expect_error([&] { train::train_commdm(weighted); }, {"--canon-weight must be >= 0", "-1"});
 }
 
+// --canon-at-crop: the same first batch with each window's own canon frames gives another loss; the
+// choice is stored and must match to resume.
+TEST_F(TrainComMdm, CanonAtCropIsStoredChangesTheTargetAndMustMatchToResume) {
+  train::ComMdmTrainOptions plain = options("c0.h5", 1), crop = options("c1.h5", 1);
+  plain.canon_weight = crop.canon_weight = 1.0;  // so the canon's part of the loss is not lost in float rounding
+  crop.canon_at_crop = true;
+  const double l0 = train::train_commdm(plain).loss, l1 = train::train_commdm(crop).loss;
+  EXPECT_NE(l0, l1);
+  EXPECT_EQ(nn::load_checkpoint(crop.out).config.at("train_commdm").at("canon_at_crop"), true);
+  EXPECT_FALSE(nn::load_checkpoint(plain.out).config.at("train_commdm").contains("canon_at_crop"));
+  train::ComMdmTrainOptions other = crop;
+  other.steps = 2, other.resume = true, other.canon_at_crop = false;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--canon-at-crop: the run used true, this run asks for false"});
+  other.canon_at_crop = true;
+  EXPECT_EQ(train::train_commdm(other).step, 2);
+}
+
+// --zero-canon-head: canon_out starts at zero, so after one AdamW step (at most lr per weight) it is
+// within lr of zero, where PyTorch's initialisation leaves it at up to 1/√D; the bag of words
+// starts at an embedding's scale. Stored, and must match to resume.
+TEST_F(TrainComMdm, ZeroCanonHeadStartsTheCanonAtZeroAndMustMatchToResume) {
+  train::ComMdmTrainOptions plain = options("z0.h5", 1), zero = options("z1.h5", 1);
+  plain.block_words = zero.block_words = true;
+  zero.zero_canon_head = true;
+  train::train_commdm(plain);
+  train::train_commdm(zero);
+  auto largest = [](const nn::NamedTensors& s, const std::string& key) {
+    for (const auto& [k, t] : s)
+      if (k == key) {
+        float m = 0;
+        for (float v : t.to_vector()) m = std::max(m, std::abs(v));
+        return m;
+      }
+    ADD_FAILURE() << key << " missing";
+    return 0.0f;
+  };
+  const nn::Checkpoint a = nn::load_checkpoint(plain.out), b = nn::load_checkpoint(zero.out);
+  const float lr = static_cast<float>(zero.lr);
+  EXPECT_LE(largest(b.state_dict, "multi_person.canon_out.weight"), lr * 1.001f);
+  EXPECT_LE(largest(b.state_dict, "multi_person.canon_out.bias"), lr * 1.001f);
+  EXPECT_GT(largest(a.state_dict, "multi_person.canon_out.weight"), 10 * lr);  // 16 wide: up to 0.25
+  // N(0, 1) over 16 × |V| weights reaches past 1.5; Linear's init stays within 1/√|V| + lr.
+  EXPECT_GT(largest(b.state_dict, "multi_person.words.weight"), 1.5f);
+  EXPECT_LT(largest(a.state_dict, "multi_person.words.weight"), 0.5f);
+  EXPECT_EQ(b.config.at("train_commdm").at("zero_canon_head"), true);
+  EXPECT_FALSE(a.config.at("train_commdm").contains("zero_canon_head"));
+  train::ComMdmTrainOptions other = zero;
+  other.steps = 2, other.resume = true, other.zero_canon_head = false;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--zero-canon-head: the run used true, this run asks for false"});
+}
+
 TEST_F(TrainComMdm, PrefixFramesAreOnlyScaledInTheForwardProcess) {
   // The keep mask covers the canon frame and the prefix: x_t there is √ᾱ_t·x0 exactly (§5.5).
   const int64_t T1 = 9, F = 4, prefix = 3;
