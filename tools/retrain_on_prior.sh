@@ -60,8 +60,14 @@ fi
 if [ -z "$only" ] || [ "$only" = commdm ]; then
   for mode in ${modes//,/ }; do
     out="$work/commdm_$mode.h5"
-    "$bin" train commdm --prior "$prior" --data "$two" --mode "$mode" --out "$out" --steps "$commdm_steps" --batch 32 \
-      --lr 2e-4 --save-every 100 $(resume_flag "$out")
+    # The text block: 4,000 steps (twice --commdm-steps) with the README's options of ours.
+    steps=$commdm_steps text_flags=""
+    if [ "$mode" = text ]; then
+      steps=$((2 * commdm_steps))
+      text_flags="--person-roles --block-words --canon-weight 1 --canon-at-crop --zero-canon-head"
+    fi
+    "$bin" train commdm --prior "$prior" --data "$two" --mode "$mode" --out "$out" --steps "$steps" --batch 32 \
+      --lr 2e-4 --save-every 100 $text_flags $(resume_flag "$out")
     "$bin" pack "$out" "$models/commdm_$mode.h5" --prior-file "$prior"
   done
 fi
