@@ -121,6 +121,10 @@ void add_eval(CLI::App& app) {
   dt->add_option("--max-rows", d->e.dt.max_rows, "Rows per network forward (0: all)")->capture_default_str();
   dt->add_option("--seed", d->e.dt.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
   dt->add_option("--json", d->f.json, "Also write the scores as JSON here");
+  dt->add_flag("--score-from-joints", d->e.score_from_joints,
+               "Score every interval, real motion and reference motion as the clip its joints show (re-derived "
+               "from them, canonical at its first frame; not the original's, which scores the sampled features, "
+               "rotation features included)");
   dt->add_option("--dump", d->e.dump, "Also write each method's long motions here, as METHOD_SEQUENCE.h5")
       ->check(CLI::ExistingDirectory);
   add_clip_option(dt);

@@ -178,11 +178,15 @@ void add_train(CLI::App& app) {
                   "loss (0: the original's loss, where they are 4 of the (1+T)·263 values; not in the original)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
-  com->add_flag("--canon-at-crop", m->canon_at_crop, "Give each training window the canon frames of the persons at "
-                "its first frame, not at the sequence's (not in the original, whose windows start anywhere with the "
-                "sequence's frames)");
+  com->add_flag("--canon-at-crop", m->canon_at_crop, "Give each training window canon frames that place the pair as "
+                "it stands at the window's first frame, not at the sequence's (person 0's rotation and the pair's "
+                "centre kept; not in the original, whose windows start anywhere with the sequence's frames)");
   com->add_flag("--zero-canon-head", m->zero_canon_head, "Start the canon head at zero and the block's bag of words "
-                "at an embedding's scale (a fresh run; not in the original, which initialises both as PyTorch does)");
+                "at an embedding's scale (a fresh run; repeat it with --resume, which checks the run's record; not in the "
+                "original, which initialises both as PyTorch does)");
+  com->add_option("--init-block", m->init_block, "Start the block from this ComMDM checkpoint's (whole or block-only, "
+                  "e.g. a shipped one) with a fresh optimizer at step 0; its shape, options and prior must be this run's "
+                  "(not in the original)")->check(CLI::ExistingFile);
   com->add_option("--canon-sigma", m->block.canon_sigma, "Precondition the canon path for a canon of this standard "
                   "deviation in the diffusion's space (0: off, the original; 0.1 suits the corpus's tenths; not in the "
                   "original)")->capture_default_str()->check(CLI::NonNegativeNumber);

@@ -10,6 +10,8 @@
 #        [--only control|commdm] [--masks root_horizontal,left_wrist,...] [--modes prefix,text]
 #        [--models data/models]
 #
+# The text block trains twice --commdm-steps (4,000 by default), with the README's options of ours.
+#
 # --masks and --modes pick some of the seven (a later sitting can pass the ones still to do: a
 # packed model that is already in --models is not checked, only overwritten).
 #

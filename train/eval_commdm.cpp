@@ -216,9 +216,9 @@ ComMdmEvalResult evaluate_commdm(const ComMdmEvalOptions& opt) {
     dopt.prefix_frames = opt.frames;
     std::tie(dopt.mean, dopt.std) = infer::model_normalization(m0);
     const data::TwoPersonDataset ds(opt.data, {"validation"}, dopt);
-    // Every method is scored against the same placed ground truth. The canon frames only move
-    // person 1 of a window rigidly, the same for the known frames and the prediction, so MPJPE does
-    // not depend on them; a block reads them, so it gets the frames it was trained with.
+    // Each method is scored against the windows placed with the canon frames it reads. Those only
+    // move person 1 of a window rigidly, its known frames and its prediction alike, so MPJPE is the
+    // same either way; a block reads them, so it gets the frames it was trained with.
     const Windows w = cut_windows(ds, opt.frames, opt.crops, false);
     const data::MotionFile gt = data::persons_to_motion_file(w.z, 2, ds.mean(), ds.std_dev(), {});
     data::MotionFile gt_crop;  // the windows with their own canon frames, for blocks trained so

@@ -27,6 +27,32 @@ Tensor joint_window(const Tensor& joints, int64_t begin, int64_t end) {
   return w;
 }
 
+}  // namespace
+
+void features_from_joints(Tensor& feats, std::vector<int64_t>& lengths) {
+  PM_CHECK(feats.ndim() == 3, "features_from_joints: expected features (N, T, F), got ", feats.shape());
+  const int64_t N = feats.size(0), T = feats.size(1), F = feats.size(2);
+  PM_CHECK(F == data::kFeatures, "eval doubletake --score-from-joints: expected HumanML3D's ", data::kFeatures,
+           " features, the model has ", F);
+  PM_CHECK(static_cast<int64_t>(lengths.size()) == N, "features_from_joints: expected ", N, " lengths, got ",
+           lengths.size());
+  for (int64_t n : lengths)
+    PM_CHECK(n >= 2 && n <= T, "features_from_joints: expected lengths in [2, ", T, "] (n frames give n − 1 rows), got ",
+             n);
+  Tensor out = Tensor::zeros(feats.shape());
+  for (int64_t i = 0; i < N; ++i) {
+    const int64_t n = lengths[static_cast<size_t>(i)];
+    Tensor rows = Tensor::zeros(Shape{n, F});
+    std::memcpy(rows.data(), feats.data() + i * T * F, static_cast<size_t>(n * F) * sizeof(float));
+    const Tensor again = data::joints_to_features(data::recover_from_ric(rows));  // (n − 1, F)
+    std::memcpy(out.data() + i * T * F, again.data(), static_cast<size_t>((n - 1) * F) * sizeof(float));
+    lengths[static_cast<size_t>(i)] = n - 1;
+  }
+  feats = out;
+}
+
+namespace {
+
 struct TransitionScores {
   double peak = 0, area = 0, skating = 0;
   int64_t count = 0;
@@ -119,7 +145,8 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
   Generator draw(opt.dt.seed + 17);
   const RealSet prompts = real_set(test, std::vector<int64_t>(order.begin(), order.begin() + P), draw);
   // The reference set is the rest of the test split, disjoint from the prompts, as in eval prior.
-  const RealSet reference = real_set(test, std::vector<int64_t>(order.begin() + P, order.end()), draw);
+  RealSet reference = real_set(test, std::vector<int64_t>(order.begin() + P, order.end()), draw);
+  if (opt.score_from_joints) features_from_joints(reference.features, reference.lengths);
   const Tensor ref_embedding = evaluator.run(reference.features, reference.lengths).embedding;
   std::vector<int64_t> labels;
   for (const auto& n : prompts.names) labels.push_back(evaluator.class_index(family_of(families, n, fam_path)));
@@ -132,13 +159,19 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
                 {"soft_mask", opt.dt.mask == infer::SoftMask::kPaper ? "paper" : "code"},
                 {"m_hard", opt.dt.m_hard},          {"m_soft", opt.dt.m_soft},
                 {"anchor_heading", opt.dt.anchor_heading},
+                {"score_from_joints", opt.score_from_joints},
                 {"seed", opt.dt.seed}};
   const int64_t F = model.config.input_feats();
   // The real row: the prompts' own motions, and random windows of `win` frames inside real clips.
   r.real.method = "real";
   std::vector<int64_t> real_predicted;
-  r.real.intervals = score_set(evaluator, prompts.features, prompts.lengths, labels, ref_embedding, opt.diversity_pairs,
-                               opt.dt.seed + 1, &real_predicted);
+  {
+    Tensor f = prompts.features;
+    std::vector<int64_t> n = prompts.lengths;
+    if (opt.score_from_joints) features_from_joints(f, n);
+    r.real.intervals = score_set(evaluator, f, n, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1,
+                                 &real_predicted);
+  }
   split_accuracy(real_predicted, labels, opt.intervals, evaluator.classes(), r.real);
   {
     TransitionScores ts;
@@ -218,6 +251,7 @@ DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator&
         }
       done += infer::double_take_steps(model, d, opt.intervals);
     }
+    if (opt.score_from_joints) features_from_joints(feats, lengths);
     std::vector<int64_t> predicted;
     ms.intervals = score_set(evaluator, feats, lengths, labels, ref_embedding, opt.diversity_pairs, opt.dt.seed + 1,
                              &predicted);

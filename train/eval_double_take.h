@@ -40,6 +40,11 @@ struct DoubleTakeEvalOptions {
   int64_t margin = 40;         // transition window: the handshake and margin/2 frames each side
   int64_t diversity_pairs = 300;
   infer::DoubleTakeOptions dt;  // handshake, blend, skip, guidance, steps, max_rows, seed
+  // Score every interval (and the real and reference motions) as the clip its joints show: each
+  // is re-derived from its joints (recover_from_ric, then joints_to_features, canonical at its
+  // first frame) before the evaluator reads it. Not the original's (false), which scores the
+  // sampled features themselves, rotation features included, which no output joint depends on.
+  bool score_from_joints = false;
   std::string dump;            // if set, each method's long motions go to DUMP/<method>_<sequence>.h5
   ProgressFn progress;
 };
@@ -86,6 +91,14 @@ struct DoubleTakeEvalResult {
   nlohmann::json to_json() const;
   std::string table() const;
 };
+
+// Each row of raw features (N, T, F) with its length re-derived from the joints it shows
+// (`--score-from-joints`): its joints (recover_from_ric, which reads no rotation feature) made a
+// clip of their own by joints_to_features, as the corpus makes its clips (floor, origin and facing
+// at its first frame). The rotation features then agree with the positions, whatever heading the
+// sampler's rotations carried in over a handshake. n joints give n − 1 rows, so each row loses its
+// last frame (lengths must be at least 2); the rest stays zero. F must be HumanML3D's 263.
+void features_from_joints(Tensor& feats, std::vector<int64_t>& lengths);
 
 DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
                                           const DoubleTakeEvalOptions& opt);

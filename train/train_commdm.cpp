@@ -50,6 +50,48 @@ std::vector<std::string> split_list(const std::string& s) {
   return out;
 }
 
+// --init-block: the block of `path` (a ComMDM checkpoint, whole or block-only) copied into `model`,
+// a fresh run's, after checking that both have one block shape and one prior.
+void start_block_from(nn::ComMdm& model, const std::string& path, nlohmann::json& settings) {
+  nn::Checkpoint ck;
+  const std::unique_ptr<nn::ComMdm> from = nn::load_commdm(path, &ck);
+  const nn::ComMdmConfig &want = model.com_config, &got = from->com_config;
+  const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> fields = {
+      {"--func", want.func, got.func},
+      {"--com-layers", want.layers, got.layers},
+      {"--com-heads", want.heads, got.heads},
+      {"--com-ff-size", want.ff_size, got.ff_size},
+      {"--split", want.split, got.split},
+      {"--prior-dropout", want.prior_dropout, got.prior_dropout},
+      {"--canon-gain", want.canon_gain, got.canon_gain},
+      {"--canon-sigma", want.canon_sigma, got.canon_sigma},
+      {"--person-roles", want.person_roles, got.person_roles},
+      {"--block-words (its vocabulary)", want.block_words, got.block_words}};
+  std::string diffs;
+  for (const auto& [flag, w, g] : fields)
+    if (w != g) diffs += "\n  " + std::string(flag) + ": this run has " + w.dump() + ", the block " + g.dump();
+  PM_CHECK(diffs.empty(), "train commdm --init-block: ", path, "'s block is not the one this run builds:", diffs,
+           "\nPass the options it was trained with.");
+  const nn::NamedTensors mine = model.state_dict(), theirs = from->state_dict();
+  PM_CHECK(mine.size() == theirs.size(), "train commdm --init-block: ", path, " has ", theirs.size(),
+           " tensors, this run's model ", mine.size());
+  nn::NamedTensors block;
+  for (size_t i = 0; i < mine.size(); ++i) {
+    const auto& [key, t] = mine[i];
+    PM_CHECK(theirs[i].first == key && theirs[i].second.shape() == t.shape(), "train commdm --init-block: ", path,
+             "'s tensor ", i, " is ", theirs[i].first, " ", theirs[i].second.shape(), ", this run's ", key, " ",
+             t.shape());
+    if (key.rfind("multi_person.", 0) == 0) {
+      block.emplace_back(key.substr(13), theirs[i].second);
+    } else {
+      PM_CHECK(std::equal(t.data(), t.data() + t.numel(), theirs[i].second.data()), "train commdm --init-block: ",
+               path, "'s block was trained on another prior than --prior (", key, " differs)");
+    }
+  }
+  model.multi_person->load_state_dict(block);
+  settings["init_block_step"] = ck.step;
+}
+
 }  // namespace
 
 Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix) {
@@ -91,6 +133,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   if (opt.canon_weight > 0) settings["canon_weight"] = opt.canon_weight;  // absent: 0, the original's loss
   if (opt.canon_at_crop) settings["canon_at_crop"] = true;                 // absent: the sequence's frames
   if (opt.zero_canon_head) settings["zero_canon_head"] = true;             // absent: PyTorch's initialisation
+  if (!opt.init_block.empty()) settings["init_block"] = opt.init_block;    // absent: a fresh block
   const Precision prior_precision = parse_precision(opt.prior_precision);
   if (prior_precision != Precision::kFp32) settings["prior_precision"] = opt.prior_precision;  // absent: fp32
   const Precision precision = parse_precision(opt.precision);
@@ -141,7 +184,11 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     }
     Generator init(opt.seed ^ 0xC0FFEE1234567ull);
     model = nn::commdm_from_prior(opt.prior, block, init);
-    if (opt.zero_canon_head) {
+    if (!opt.init_block.empty()) {
+      PM_CHECK(!opt.zero_canon_head, "train commdm: --zero-canon-head initialises a fresh block; --init-block starts "
+               "from ", opt.init_block, "'s");
+      start_block_from(*model, opt.init_block, settings);
+    } else if (opt.zero_canon_head) {
       NoGradGuard no_grad;
       nn::MultiPersonBlock& mp = *model->multi_person;
       mp.canon_out->weight.fill_(0.0f), mp.canon_out->bias.fill_(0.0f);

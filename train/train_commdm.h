@@ -44,9 +44,11 @@ struct ComMdmTrainOptions {
   // canon frame's 4 numbers (in the diffusion's space, canon_gain applied) to the loss, where the
   // original's masked MSE gives them 4 of (1+T)·263 values' weight.
   double canon_weight = 0;
-  // Ours, not the original's (false, the default): each window's canon frames describe the persons
-  // at the window's first frame (data::canon_frames_at) instead of at the sequence's, so the canon
-  // the block reads and predicts agrees with the motions it sees. Stored in the run's record.
+  // Ours, not the original's (false, the default): each window's canon frames place the pair as it
+  // stands at the window's first frame (data::canon_frames_at: the relative placement taken at
+  // frame k, person 0's rotation numbers and the pair's centre kept) instead of at the sequence's,
+  // so the canon the block reads and predicts agrees with the motions it sees. Stored in the run's
+  // record.
   bool canon_at_crop = false;
   // Ours (false: PyTorch's default initialisation, the original's): a fresh run starts canon_out at
   // zero (the canon prediction starts at 0, the pair's centre, instead of default-initialised
@@ -55,6 +57,12 @@ struct ComMdmTrainOptions {
   // role_emb), not Linear's ±1/√|V|, which left the words twenty times smaller than the other
   // terms of the canon token. Stored in the run's record.
   bool zero_canon_head = false;
+  // Ours: a fresh run whose block starts from this ComMDM checkpoint's (whole or block-only)
+  // instead of a fresh initialisation, with a fresh optimizer at step 0: a packed block, which
+  // keeps no optimizer state, trained further. Its block must have this run's shape and options
+  // (func, layers, heads, ff, split, roles, canon gain and sigma, prior dropout, vocabulary) and
+  // its prior this run's --prior's weights. Stored in the run's record with the file's step.
+  std::string init_block;
   int64_t batch = 64;
   int64_t steps = 1000;
   double lr = 1e-4;

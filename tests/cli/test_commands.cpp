@@ -163,6 +163,13 @@ TEST_F(Cli, PoolDoubleTakeReproducesTheReadmesPooledLoss) {
   const nlohmann::json j = nlohmann::json::parse(f);
   EXPECT_EQ(j["methods"][2]["intervals"]["count"], 704);
   EXPECT_NE(run("eval pool-doubletake " + path("none.json"), out), 0);
+  // The same draws scored on their joints (`--score-from-joints`), as the README's table.
+  files.clear();
+  for (const char* d : {"seed0", "seed1", "seed2", "seed3_sequences8", "seed4_sequences8"})
+    files += " " + eval + "from_joints_" + d + ".json";
+  ASSERT_EQ(run("eval pool-doubletake" + files, out), 0) << out;
+  EXPECT_NE(out.find("double_take -4.7 ± 2.5 points"), std::string::npos) << out;
+  EXPECT_NE(out.find("naive          accuracy  87.4 %"), std::string::npos) << out;
 }
 
 TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {

@@ -388,7 +388,7 @@ TEST(Canon, WindowFramesPlaceThePairAsTheWholeSequence) {
   double worst_window = 0, worst_original = 0;
   for (int64_t q = 0; q < ds.num_sequences(); ++q) {
     const std::array<Tensor, 2> own = {ds.canon_frame(q, 0), ds.canon_frame(q, 1)};
-    const std::array<Tensor, 2> at0 = ds.canon_frames(q, 0);
+    const std::array<Tensor, 2> at0 = ds.canon_frames(q, 0);  // the API's promise (the arithmetic: `still` below)
     for (int p = 0; p < 2; ++p)
       for (int64_t f = 0; f < F; ++f) ASSERT_EQ(at0[static_cast<size_t>(p)].data()[f], own[static_cast<size_t>(p)].data()[f]);
     const std::array<Tensor, 2> whole = placed_pair(ds, q, 0, own);

@@ -226,6 +226,57 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   testing::expect_error([&] { train::evaluate_double_take(*model, ev, o); }, {"at least 2 intervals"});
 }
 
+TEST_F(EvalPrior, ScoringFromJointsIgnoresTheRotationsAndKeepsThePositions) {
+  // Test items (raw features, random crops) re-derived from their joints: the rotation features a
+  // sampler carried in over a handshake (here: every row's turned by 1 rad, as a turn in place
+  // leaves them) change nothing, bit for bit, since recover_from_ric reads no rotation; the
+  // positions in the facing frame come back as they were; each row loses its last frame.
+  data::HumanMLDataset test(dir_->file("corpus"), "test");
+  Generator rng(5);
+  const train::RealSet set = train::real_set(test, {0, 1, 2, 3}, rng);
+  const int64_t T = set.features.size(1), F = data::kFeatures;
+  Tensor turned = set.features.clone();
+  for (int64_t i = 0; i < 4; ++i) {
+    const int64_t n = set.lengths[static_cast<size_t>(i)];
+    float* rows = turned.data() + i * T * F;
+    const std::vector<double> theta = data::facing_angles(rows, n);
+    data::shift_heading(rows, n, theta.data(), 1.0);
+  }
+  Tensor a = set.features, b = turned;
+  std::vector<int64_t> na = set.lengths, nb = set.lengths;
+  train::features_from_joints(a, na);
+  train::features_from_joints(b, nb);
+  float moved = 0;  // the shift did turn the rotations
+  for (int64_t k = 0; k < turned.numel(); ++k) moved = std::max(moved, std::abs(turned.data()[k] - set.features.data()[k]));
+  EXPECT_GT(moved, 0.5f);
+  ASSERT_EQ(a.shape(), set.features.shape());
+  EXPECT_EQ(a.to_vector(), b.to_vector());
+  for (int64_t i = 0; i < 4; ++i) {
+    const int64_t n = set.lengths[static_cast<size_t>(i)];
+    ASSERT_EQ(na[static_cast<size_t>(i)], n - 1);
+    // Root-relative joint positions in the facing frame (x, z) and heights: the corpus made these
+    // clips from joints the same way, so they agree to float rounding (1.5e-8 on two items) but for
+    // the floor, the lowest joint over the clip's frames, which dropping the last frame can raise
+    // (0.28 mm on the other two; 1 mm allowed).
+    double worst = 0;
+    for (int64_t t = 0; t < n - 1; ++t)
+      for (int c = data::feat::kRic; c < data::feat::kRot; ++c)
+        worst = std::max(worst, static_cast<double>(std::abs(a.data()[(i * T + t) * F + c] -
+                                                            set.features.data()[(i * T + t) * F + c])));
+    EXPECT_LT(worst, 1e-3) << "item " << i;
+    for (int64_t t = n - 1; t < T; ++t)
+      for (int64_t c = 0; c < F; ++c) ASSERT_EQ(a.data()[(i * T + t) * F + c], 0.0f);
+  }
+  Tensor small = Tensor::zeros(Shape{1, 4, 100});
+  std::vector<int64_t> four = {4};
+  testing::expect_error([&] { train::features_from_joints(small, four); }, {"expected HumanML3D's 263", "has 100"});
+  Tensor one = Tensor::zeros(Shape{1, 4, F});
+  std::vector<int64_t> five = {5};
+  testing::expect_error([&] { train::features_from_joints(one, five); }, {"lengths in [2, 4]", "got 5"});
+  std::vector<int64_t> single = {1};
+  testing::expect_error([&] { train::features_from_joints(one, single); }, {"lengths in [2, 4]", "got 1"});
+}
+
 TEST(PairedDifference, MeanAndNormalIntervalOfThePerIntervalDifferences) {
   // Differences 0, 1, 0, 1: mean 0.5, sample variance 1/3, standard error sqrt(1/3 / 4).
   const train::PairedDifference p = train::paired_difference({1, 1, 0, 1}, {1, 0, 0, 0});

@@ -246,6 +246,49 @@ TEST_F(TrainComMdm, ZeroCanonHeadStartsTheCanonAtZeroAndMustMatchToResume) {
   testing::expect_error([&] { train::train_commdm(other); }, {"--zero-canon-head: the run used true, this run asks for false"});
 }
 
+TEST_F(TrainComMdm, InitBlockStartsFromAnotherRunsBlockWithAFreshOptimizer) {
+  train::ComMdmTrainOptions first = options("first.h5", 4);
+  first.block_words = true;
+  train::train_commdm(first);
+  train::ComMdmTrainOptions next = options("next.h5", 1);
+  next.block_words = true, next.init_block = first.out, next.seed = 10;
+  train::train_commdm(next);
+  const nn::Checkpoint a = nn::load_checkpoint(first.out), b = nn::load_checkpoint(next.out);
+  // One AdamW step from a fresh state moves each weight by at most lr (m̂/√v̂ is ±1 on the first
+  // step; no weight decay here), where a fresh block starts ~0.1–0.5 away from the trained one.
+  const auto before = tensors(a.state_dict), after = tensors(b.state_dict);
+  float moved = 0;
+  for (const auto& [k, v] : after) {
+    const std::vector<float>& w = before.at(k);
+    for (size_t i = 0; i < v.size(); ++i) moved = std::max(moved, std::abs(v[i] - w[i]));
+    if (k.rfind("multi_person.", 0) != 0) EXPECT_EQ(v, w) << k;  // the prior is the same, bit for bit
+  }
+  EXPECT_GT(moved, 0.0f);
+  EXPECT_LE(moved, static_cast<float>(next.lr) * 1.001f);
+  EXPECT_EQ(b.step, 1);
+  EXPECT_EQ(b.config.at("train_commdm").at("init_block"), first.out);
+  EXPECT_EQ(b.config.at("train_commdm").at("init_block_step"), 4);
+  EXPECT_EQ(b.optimizer.size(), a.optimizer.size());  // the block's state only, as any run's
+
+  // Another block shape, another prior, and a fresh-initialisation option are refused.
+  train::ComMdmTrainOptions roles = next;
+  roles.out = path("roles.h5"), roles.block.person_roles = true;
+  testing::expect_error([&] { train::train_commdm(roles); },
+                        {"first.h5's block is not the one this run builds", "--person-roles: this run has true, the block false"});
+  train::ComMdmTrainOptions words = next;
+  words.out = path("words.h5"), words.block_words = false;
+  testing::expect_error([&] { train::train_commdm(words); }, {"--block-words (its vocabulary): this run has []"});
+  nn::MdmConfig c = prior_->config;
+  Generator init(2);
+  nn::save_mdm(path("other_prior.h5"), nn::Mdm(c, init));
+  train::ComMdmTrainOptions prior = next;
+  prior.out = path("prior_other.h5"), prior.prior = path("other_prior.h5");
+  testing::expect_error([&] { train::train_commdm(prior); }, {"trained on another prior than --prior"});
+  train::ComMdmTrainOptions zero = next;
+  zero.out = path("zero.h5"), zero.zero_canon_head = true;
+  testing::expect_error([&] { train::train_commdm(zero); }, {"--zero-canon-head initialises a fresh block"});
+}
+
 TEST_F(TrainComMdm, PrefixFramesAreOnlyScaledInTheForwardProcess) {
   // The keep mask covers the canon frame and the prefix: x_t there is √ᾱ_t·x0 exactly (§5.5).
   const int64_t T1 = 9, F = 4, prefix = 3;
