@@ -122,9 +122,9 @@ void add_eval(CLI::App& app) {
   dt->add_option("--seed", d->e.dt.seed, "Seed of the prompt draw and the sampling")->capture_default_str();
   dt->add_option("--json", d->f.json, "Also write the scores as JSON here");
   dt->add_flag("--score-from-joints", d->e.score_from_joints,
-               "Score every interval, real motion and reference motion as the clip its joints show (re-derived "
-               "from them, canonical at its first frame; not the original's, which scores the sampled features, "
-               "rotation features included)");
+               "Score every interval, real motion and reference motion as the clip its joints show (its features "
+               "re-derived from its joints as the corpus makes a clip; not the original's, which scores the sampled "
+               "features, including rotations, velocities and contacts that no output joint depends on)");
   dt->add_option("--dump", d->e.dump, "Also write each method's long motions here, as METHOD_SEQUENCE.h5")
       ->check(CLI::ExistingDirectory);
   add_clip_option(dt);

@@ -184,9 +184,10 @@ void add_train(CLI::App& app) {
   com->add_flag("--zero-canon-head", m->zero_canon_head, "Start the canon head at zero and the block's bag of words "
                 "at an embedding's scale (a fresh run; repeat it with --resume, which checks the run's record; not in the "
                 "original, which initialises both as PyTorch does)");
-  com->add_option("--init-block", m->init_block, "Start the block from this ComMDM checkpoint's (whole or block-only, "
-                  "e.g. a shipped one) with a fresh optimizer at step 0; its shape, options and prior must be this run's "
-                  "(not in the original)")->check(CLI::ExistingFile);
+  com->add_option("--init-block", m->init_block, "Start the block from this ComMDM checkpoint's block (whole or "
+                  "block-only, e.g. a shipped one) with a fresh optimizer at step 0; its mode, --func, --com-*, --split, "
+                  "--prior-dropout, --canon-gain, --canon-sigma, --person-roles, --block-words vocabulary and prior "
+                  "weights must be this run's; repeat it with --resume (not in the original)")->check(CLI::ExistingFile);
   com->add_option("--canon-sigma", m->block.canon_sigma, "Precondition the canon path for a canon of this standard "
                   "deviation in the diffusion's space (0: off, the original; 0.1 suits the corpus's tenths; not in the "
                   "original)")->capture_default_str()->check(CLI::NonNegativeNumber);

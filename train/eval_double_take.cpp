@@ -32,8 +32,8 @@ Tensor joint_window(const Tensor& joints, int64_t begin, int64_t end) {
 void features_from_joints(Tensor& feats, std::vector<int64_t>& lengths) {
   PM_CHECK(feats.ndim() == 3, "features_from_joints: expected features (N, T, F), got ", feats.shape());
   const int64_t N = feats.size(0), T = feats.size(1), F = feats.size(2);
-  PM_CHECK(F == data::kFeatures, "eval doubletake --score-from-joints: expected HumanML3D's ", data::kFeatures,
-           " features, the model has ", F);
+  PM_CHECK(F == data::kFeatures, "features_from_joints: expected HumanML3D's ", data::kFeatures,
+           " features per row, got ", F);
   PM_CHECK(static_cast<int64_t>(lengths.size()) == N, "features_from_joints: expected ", N, " lengths, got ",
            lengths.size());
   for (int64_t n : lengths)
@@ -364,7 +364,7 @@ PairedDifference PooledDoubleTake::vs_naive(size_t i) const {
 }
 
 nlohmann::json PooledDoubleTake::to_json() const {
-  nlohmann::json j = {{"files", files}, {"methods", nlohmann::json::array()}};
+  nlohmann::json j = {{"files", files}, {"score_from_joints", score_from_joints}, {"methods", nlohmann::json::array()}};
   for (size_t i = 0; i < methods.size(); ++i)
     j["methods"].push_back({{"method", methods[i].method},
                             {"intervals", {{"count", methods[i].right.size()}, {"accuracy", methods[i].accuracy()}}},
@@ -374,8 +374,9 @@ nlohmann::json PooledDoubleTake::to_json() const {
 
 std::string PooledDoubleTake::table() const {
   char b[200];
-  std::snprintf(b, sizeof b, "%zu files, %zu intervals per method\n", files.size(),
-                methods.empty() ? size_t{0} : methods[0].right.size());
+  std::snprintf(b, sizeof b, "%zu files, %zu intervals per method%s\n", files.size(),
+                methods.empty() ? size_t{0} : methods[0].right.size(),
+                score_from_joints ? ", scored on their joints" : "");
   std::string t = b;
   std::vector<std::string> names;
   for (const auto& m : methods) {
@@ -411,6 +412,14 @@ PooledDoubleTake pool_double_take(const std::vector<std::string>& json_files) {
     }
     PM_CHECK(ms.size() == pool.methods.size(), path, ": expected ", pool.methods.size(), " methods as in ",
              json_files[0], ", found ", ms.size());
+    // Draws scored on their features and on their joints measure different things: refuse a mix
+    // (files written before the option have no key: features).
+    const bool joints = j.contains("settings") && j["settings"].is_object() &&
+                        j["settings"].value("score_from_joints", false);
+    if (pool.files.empty()) pool.score_from_joints = joints;
+    PM_CHECK(joints == pool.score_from_joints, path, ": scored ", joints ? "on its joints (--score-from-joints)" : "on its features",
+             ", but ", json_files[0], " ", pool.score_from_joints ? "on its joints (--score-from-joints)" : "on its features",
+             "; pool draws scored alike");
     for (size_t i = 0; i < ms.size(); ++i) {
       const nlohmann::json& m = ms[i];
       const std::string name = m.value("method", std::string());

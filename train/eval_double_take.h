@@ -41,9 +41,9 @@ struct DoubleTakeEvalOptions {
   int64_t diversity_pairs = 300;
   infer::DoubleTakeOptions dt;  // handshake, blend, skip, guidance, steps, max_rows, seed
   // Score every interval (and the real and reference motions) as the clip its joints show: each
-  // is re-derived from its joints (recover_from_ric, then joints_to_features, canonical at its
-  // first frame) before the evaluator reads it. Not the original's (false), which scores the
-  // sampled features themselves, rotation features included, which no output joint depends on.
+  // is re-derived from its joints by features_from_joints before the evaluator reads it. Not the
+  // original's (false), which scores the sampled features themselves, including the rotations,
+  // joint velocities and foot contacts that no output joint depends on.
   bool score_from_joints = false;
   std::string dump;            // if set, each method's long motions go to DUMP/<method>_<sequence>.h5
   ProgressFn progress;
@@ -93,11 +93,13 @@ struct DoubleTakeEvalResult {
 };
 
 // Each row of raw features (N, T, F) with its length re-derived from the joints it shows
-// (`--score-from-joints`): its joints (recover_from_ric, which reads no rotation feature) made a
-// clip of their own by joints_to_features, as the corpus makes its clips (floor, origin and facing
-// at its first frame). The rotation features then agree with the positions, whatever heading the
-// sampler's rotations carried in over a handshake. n joints give n − 1 rows, so each row loses its
-// last frame (lengths must be at least 2); the rest stays zero. F must be HumanML3D's 263.
+// (`--score-from-joints`): its joints (recover_from_ric, which reads only the root and position
+// features) made a clip of their own by joints_to_features, as the corpus makes its clips (the
+// floor at the lowest joint over the row's frames, origin and facing at its first frame). The
+// rotations, joint velocities and foot contacts then agree with the positions, whatever the
+// sampler's carried in over a handshake (the rotations: the heading turned in frames before the
+// row). n joints give n − 1 rows, so each row loses its last frame (lengths must be at least 2);
+// the rest stays zero. Reads `feats` only, and rebinds it to a new tensor. F must be 263.
 void features_from_joints(Tensor& feats, std::vector<int64_t>& lengths);
 
 DoubleTakeEvalResult evaluate_double_take(const nn::Mdm& model, const Evaluator& evaluator,
@@ -114,6 +116,7 @@ struct PooledDoubleTake {
     double accuracy() const;
   };
   std::vector<std::string> files;
+  bool score_from_joints = false;  // the files' scoring (all alike: a mix is refused)
   std::vector<Method> methods;  // naive first
   PairedDifference vs_naive(size_t i) const;
   nlohmann::json to_json() const;

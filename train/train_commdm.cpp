@@ -52,9 +52,12 @@ std::vector<std::string> split_list(const std::string& s) {
 
 // --init-block: the block of `path` (a ComMDM checkpoint, whole or block-only) copied into `model`,
 // a fresh run's, after checking that both have one block shape and one prior.
-void start_block_from(nn::ComMdm& model, const std::string& path, nlohmann::json& settings) {
+void start_block_from(nn::ComMdm& model, const std::string& path, const std::string& mode, nlohmann::json& settings) {
   nn::Checkpoint ck;
   const std::unique_ptr<nn::ComMdm> from = nn::load_commdm(path, &ck);
+  const nlohmann::json record = ck.config.value("train_commdm", nlohmann::json::object());
+  PM_CHECK(!record.contains("mode") || record["mode"] == mode, "train commdm --init-block: ", path, "'s block was "
+           "trained in ", record.value("mode", std::string()), " mode, this run is ", mode, " mode");
   const nn::ComMdmConfig &want = model.com_config, &got = from->com_config;
   const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> fields = {
       {"--func", want.func, got.func},
@@ -66,10 +69,20 @@ void start_block_from(nn::ComMdm& model, const std::string& path, nlohmann::json
       {"--canon-gain", want.canon_gain, got.canon_gain},
       {"--canon-sigma", want.canon_sigma, got.canon_sigma},
       {"--person-roles", want.person_roles, got.person_roles},
-      {"--block-words (its vocabulary)", want.block_words, got.block_words}};
+      {"--block-words", !want.block_words.empty(), !got.block_words.empty()}};
   std::string diffs;
   for (const auto& [flag, w, g] : fields)
     if (w != g) diffs += "\n  " + std::string(flag) + ": this run has " + w.dump() + ", the block " + g.dump();
+  if (diffs.empty() && want.block_words != got.block_words) {
+    // The vocabulary comes from the training captions (--data, --splits, --max-train).
+    size_t i = 0;
+    while (i < want.block_words.size() && i < got.block_words.size() && want.block_words[i] == got.block_words[i]) ++i;
+    diffs += "\n  the bag of words: this run's captions give " + std::to_string(want.block_words.size()) +
+             " words, the block has " + std::to_string(got.block_words.size()) + "; word " + std::to_string(i) +
+             " is '" + (i < want.block_words.size() ? want.block_words[i] : "") + "' here, '" +
+             (i < got.block_words.size() ? got.block_words[i] : "") + "' in the block (pass the --data, --splits "
+             "and --max-train it was trained on)";
+  }
   PM_CHECK(diffs.empty(), "train commdm --init-block: ", path, "'s block is not the one this run builds:", diffs,
            "\nPass the options it was trained with.");
   const nn::NamedTensors mine = model.state_dict(), theirs = from->state_dict();
@@ -85,7 +98,9 @@ void start_block_from(nn::ComMdm& model, const std::string& path, nlohmann::json
       block.emplace_back(key.substr(13), theirs[i].second);
     } else {
       PM_CHECK(std::equal(t.data(), t.data() + t.numel(), theirs[i].second.data()), "train commdm --init-block: ",
-               path, "'s block was trained on another prior than --prior (", key, " differs)");
+               path, "'s block was trained on another prior than --prior (", key, " differs",
+               ck.config.contains("prior_file") ? "; the block names " + ck.config["prior_file"].dump() : std::string(),
+               ")");
     }
   }
   model.multi_person->load_state_dict(block);
@@ -158,6 +173,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("canon_at_crop")) stored["canon_at_crop"] = false;
     now["zero_canon_head"] = opt.zero_canon_head;
     if (!stored.contains("zero_canon_head")) stored["zero_canon_head"] = false;
+    now["init_block"] = opt.init_block;  // as given: repeat it with --resume, or leave it out if the run did
+    if (!stored.contains("init_block")) stored["init_block"] = "";
     const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
         {"func", opt.block.func, have.func},
         {"com_layers", opt.block.layers, have.layers},
@@ -187,7 +204,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!opt.init_block.empty()) {
       PM_CHECK(!opt.zero_canon_head, "train commdm: --zero-canon-head initialises a fresh block; --init-block starts "
                "from ", opt.init_block, "'s");
-      start_block_from(*model, opt.init_block, settings);
+      start_block_from(*model, opt.init_block, opt.mode, settings);
     } else if (opt.zero_canon_head) {
       NoGradGuard no_grad;
       nn::MultiPersonBlock& mp = *model->multi_person;

@@ -170,6 +170,10 @@ TEST_F(Cli, PoolDoubleTakeReproducesTheReadmesPooledLoss) {
   ASSERT_EQ(run("eval pool-doubletake" + files, out), 0) << out;
   EXPECT_NE(out.find("double_take -4.7 ± 2.5 points"), std::string::npos) << out;
   EXPECT_NE(out.find("naive          accuracy  87.4 %"), std::string::npos) << out;
+  EXPECT_NE(out.find("704 intervals per method, scored on their joints"), std::string::npos) << out;
+  // A draw scored on its features does not pool with one scored on its joints.
+  EXPECT_NE(run("eval pool-doubletake " + eval + "seed0.json " + eval + "from_joints_seed1.json", out), 0);
+  EXPECT_NE(out.find("scored on its joints (--score-from-joints), but"), std::string::npos) << out;
 }
 
 TEST_F(Cli, DoubleTakeEvalAndPackRefuseBadInput) {

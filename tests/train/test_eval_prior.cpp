@@ -222,15 +222,29 @@ TEST_F(EvalPrior, DoubleTakeEvaluationComparesThreeMethodsOnTheSamePrompts) {
   EXPECT_EQ(p.methods[0].peak_jerk, r.methods[0].peak_jerk);
   EXPECT_EQ(p.methods[1].peak_jerk, r.methods[1].peak_jerk);
   EXPECT_NE(p.methods[2].peak_jerk, r.methods[2].peak_jerk);
+  // Scored on the joints: the same samples (transitions are measured on joints either way), other
+  // interval features for every set, the real and reference ones included, and the setting recorded.
+  o.dt.mask = infer::SoftMask::kCode, o.dump.clear(), o.score_from_joints = true;
+  const train::DoubleTakeEvalResult q = train::evaluate_double_take(*model, ev, o);
+  EXPECT_EQ(r.to_json()["settings"]["score_from_joints"], false);
+  EXPECT_EQ(q.to_json()["settings"]["score_from_joints"], true);
+  for (size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(q.methods[i].peak_jerk, r.methods[i].peak_jerk) << i;
+    EXPECT_EQ(q.methods[i].transition_skating, r.methods[i].transition_skating) << i;
+    EXPECT_NE(q.methods[i].intervals.fid, r.methods[i].intervals.fid) << i;
+  }
+  EXPECT_NE(q.real.intervals.fid, r.real.intervals.fid);
+  EXPECT_EQ(q.real.peak_jerk, r.real.peak_jerk);
   o.intervals = 1;
   testing::expect_error([&] { train::evaluate_double_take(*model, ev, o); }, {"at least 2 intervals"});
 }
 
 TEST_F(EvalPrior, ScoringFromJointsIgnoresTheRotationsAndKeepsThePositions) {
   // Test items (raw features, random crops) re-derived from their joints: the rotation features a
-  // sampler carried in over a handshake (here: every row's turned by 1 rad, as a turn in place
-  // leaves them) change nothing, bit for bit, since recover_from_ric reads no rotation; the
-  // positions in the facing frame come back as they were; each row loses its last frame.
+  // sampler carried in over a handshake (here: every row's turned by 2 rad, a facing half-angle of
+  // 1, as a turn in place leaves them) change nothing, bit for bit, since recover_from_ric reads no
+  // rotation (a guard on that contract, which this option relies on); the positions in the facing
+  // frame come back as they were; each row loses its last frame.
   data::HumanMLDataset test(dir_->file("corpus"), "test");
   Generator rng(5);
   const train::RealSet set = train::real_set(test, {0, 1, 2, 3}, rng);
@@ -242,10 +256,12 @@ TEST_F(EvalPrior, ScoringFromJointsIgnoresTheRotationsAndKeepsThePositions) {
     const std::vector<double> theta = data::facing_angles(rows, n);
     data::shift_heading(rows, n, theta.data(), 1.0);
   }
-  Tensor a = set.features, b = turned;
+  const Tensor saved = set.features.clone();
+  Tensor a = set.features, b = turned;  // a shares set.features's storage until the call rebinds it
   std::vector<int64_t> na = set.lengths, nb = set.lengths;
   train::features_from_joints(a, na);
   train::features_from_joints(b, nb);
+  EXPECT_EQ(set.features.to_vector(), saved.to_vector());  // the input is only read
   float moved = 0;  // the shift did turn the rotations
   for (int64_t k = 0; k < turned.numel(); ++k) moved = std::max(moved, std::abs(turned.data()[k] - set.features.data()[k]));
   EXPECT_GT(moved, 0.5f);
@@ -269,7 +285,7 @@ TEST_F(EvalPrior, ScoringFromJointsIgnoresTheRotationsAndKeepsThePositions) {
   }
   Tensor small = Tensor::zeros(Shape{1, 4, 100});
   std::vector<int64_t> four = {4};
-  testing::expect_error([&] { train::features_from_joints(small, four); }, {"expected HumanML3D's 263", "has 100"});
+  testing::expect_error([&] { train::features_from_joints(small, four); }, {"expected HumanML3D's 263 features per row", "got 100"});
   Tensor one = Tensor::zeros(Shape{1, 4, F});
   std::vector<int64_t> five = {5};
   testing::expect_error([&] { train::features_from_joints(one, five); }, {"lengths in [2, 4]", "got 5"});

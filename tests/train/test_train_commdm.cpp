@@ -268,7 +268,27 @@ TEST_F(TrainComMdm, InitBlockStartsFromAnotherRunsBlockWithAFreshOptimizer) {
   EXPECT_EQ(b.step, 1);
   EXPECT_EQ(b.config.at("train_commdm").at("init_block"), first.out);
   EXPECT_EQ(b.config.at("train_commdm").at("init_block_step"), 4);
+  // A fresh AdamW after one step: m = (1 − β1)·g and v = (1 − β2)·g², so v = 0.1·m² everywhere
+  // (a carried-over state would hold four steps' moments instead).
   EXPECT_EQ(b.optimizer.size(), a.optimizer.size());  // the block's state only, as any run's
+  std::map<std::string, std::vector<float>> moments = tensors(b.optimizer);
+  int64_t checked = 0;
+  for (const auto& [k, m] : moments) {
+    if (k.size() < 8 || k.compare(k.size() - 8, 8, ".exp_avg") != 0) continue;
+    const std::vector<float>& v = moments.at(k + "_sq");
+    for (size_t i = 0; i < m.size(); ++i, ++checked)
+      ASSERT_NEAR(v[i], 0.1 * double(m[i]) * m[i], 1e-6 * std::abs(v[i]) + 1e-30) << k << " " << i;
+  }
+  EXPECT_GT(checked, 1000);
+  // Resuming asks for the same --init-block, as the run's record keeps it.
+  train::ComMdmTrainOptions more = next;
+  more.steps = 2, more.resume = true;
+  train::train_commdm(more);
+  more.steps = 3, more.init_block.clear();
+  testing::expect_error([&] { train::train_commdm(more); }, {"--init-block: the run used \"" + first.out});
+  train::ComMdmTrainOptions again = first;
+  again.steps = 5, again.resume = true, again.init_block = next.out;
+  testing::expect_error([&] { train::train_commdm(again); }, {"--init-block: the run used \"\""});
 
   // Another block shape, another prior, and a fresh-initialisation option are refused.
   train::ComMdmTrainOptions roles = next;
@@ -277,7 +297,13 @@ TEST_F(TrainComMdm, InitBlockStartsFromAnotherRunsBlockWithAFreshOptimizer) {
                         {"first.h5's block is not the one this run builds", "--person-roles: this run has true, the block false"});
   train::ComMdmTrainOptions words = next;
   words.out = path("words.h5"), words.block_words = false;
-  testing::expect_error([&] { train::train_commdm(words); }, {"--block-words (its vocabulary): this run has []"});
+  testing::expect_error([&] { train::train_commdm(words); }, {"--block-words: this run has false, the block true"});
+  train::ComMdmTrainOptions prefix = next;
+  prefix.out = path("prefix.h5"), prefix.mode = "prefix", prefix.block_words = false;
+  testing::expect_error([&] { train::train_commdm(prefix); }, {"trained in text mode, this run is prefix mode"});
+  train::ComMdmTrainOptions fewer = next;
+  fewer.out = path("fewer.h5"), fewer.max_train = 1;
+  testing::expect_error([&] { train::train_commdm(fewer); }, {"the bag of words: this run's captions give", "--max-train"});
   nn::MdmConfig c = prior_->config;
   Generator init(2);
   nn::save_mdm(path("other_prior.h5"), nn::Mdm(c, init));
