@@ -50,6 +50,23 @@ std::vector<std::string> split_list(const std::string& s) {
   return out;
 }
 
+// The block options that a resumed run's record and --init-block compare, as (config key, a's,
+// b's), in the run record's names; block_words as whether there is a vocabulary (a_words for a,
+// whose words a resumed run has not read yet). The split is compared apart (a resume may leave it 0).
+std::vector<std::tuple<std::string, nlohmann::json, nlohmann::json>> block_options(const nn::ComMdmConfig& a,
+                                                                                   bool a_words,
+                                                                                   const nn::ComMdmConfig& b) {
+  return {{"func", a.func, b.func},
+          {"com_layers", a.layers, b.layers},
+          {"com_heads", a.heads, b.heads},
+          {"com_ff_size", a.ff_size, b.ff_size},
+          {"prior_dropout", a.prior_dropout, b.prior_dropout},
+          {"canon_gain", a.canon_gain, b.canon_gain},
+          {"person_roles", a.person_roles, b.person_roles},
+          {"canon_sigma", a.canon_sigma, b.canon_sigma},
+          {"block_words", a_words, !b.block_words.empty()}};
+}
+
 // --init-block: the block of `path` (a ComMDM checkpoint, whole or block-only) copied into `model`,
 // a fresh run's, after checking that both have one block shape and one prior.
 void start_block_from(nn::ComMdm& model, const std::string& path, const std::string& mode, nlohmann::json& settings) {
@@ -59,20 +76,15 @@ void start_block_from(nn::ComMdm& model, const std::string& path, const std::str
   PM_CHECK(!record.contains("mode") || record["mode"] == mode, "train commdm --init-block: ", path, "'s block was "
            "trained in ", record.value("mode", std::string()), " mode, this run is ", mode, " mode");
   const nn::ComMdmConfig &want = model.com_config, &got = from->com_config;
-  const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> fields = {
-      {"--func", want.func, got.func},
-      {"--com-layers", want.layers, got.layers},
-      {"--com-heads", want.heads, got.heads},
-      {"--com-ff-size", want.ff_size, got.ff_size},
-      {"--split", want.split, got.split},
-      {"--prior-dropout", want.prior_dropout, got.prior_dropout},
-      {"--canon-gain", want.canon_gain, got.canon_gain},
-      {"--canon-sigma", want.canon_sigma, got.canon_sigma},
-      {"--person-roles", want.person_roles, got.person_roles},
-      {"--block-words", !want.block_words.empty(), !got.block_words.empty()}};
+  auto fields = block_options(want, !want.block_words.empty(), got);
+  fields.emplace_back("split", want.split, got.split);
   std::string diffs;
-  for (const auto& [flag, w, g] : fields)
-    if (w != g) diffs += "\n  " + std::string(flag) + ": this run has " + w.dump() + ", the block " + g.dump();
+  for (const auto& [key, w, g] : fields) {
+    if (w == g) continue;
+    std::string flag = key;
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    diffs += "\n  --" + flag + ": this run has " + w.dump() + ", the block " + g.dump();
+  }
   if (diffs.empty() && want.block_words != got.block_words) {
     // The vocabulary comes from the training captions (--data, --splits, --max-train).
     size_t i = 0;
@@ -175,17 +187,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("zero_canon_head")) stored["zero_canon_head"] = false;
     now["init_block"] = opt.init_block;  // as given: repeat it with --resume, or leave it out if the run did
     if (!stored.contains("init_block")) stored["init_block"] = "";
-    const std::vector<std::tuple<const char*, nlohmann::json, nlohmann::json>> block = {
-        {"func", opt.block.func, have.func},
-        {"com_layers", opt.block.layers, have.layers},
-        {"com_heads", opt.block.heads, have.heads},
-        {"com_ff_size", opt.block.ff_size, have.ff_size},
-        {"prior_dropout", opt.block.prior_dropout, have.prior_dropout},
-        {"canon_gain", opt.block.canon_gain, have.canon_gain},
-        {"person_roles", opt.block.person_roles, have.person_roles},
-        {"canon_sigma", opt.block.canon_sigma, have.canon_sigma},
-        {"block_words", opt.block_words, !have.block_words.empty()}};
-    for (const auto& [flag, want, got] : block) now[flag] = want, stored[flag] = got;
+    for (const auto& [key, want, got] : block_options(opt.block, opt.block_words, have)) now[key] = want, stored[key] = got;
     if (opt.block.split > 0) now["split"] = opt.block.split, stored["split"] = have.split;
   } else {
     PM_CHECK(!opt.prior.empty(), "train commdm: a fresh run needs --prior (a single-person checkpoint)");
