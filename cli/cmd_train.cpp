@@ -178,6 +178,15 @@ void add_train(CLI::App& app) {
                   "loss (0: the original's loss, where they are 4 of the (1+T)·263 values; not in the original)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  com->add_option("--pair-joint-weight", m->pair_joint_weight, "Add this weight × the mean squared error (m²) of the "
+                  "current person's joints placed relative to the other person, through both canon frames, to the loss "
+                  "(0: the original's loss on features only; not in the original)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  com->add_option("--pair-root-weight", m->pair_root_weight, "The same for the root (pelvis) alone: the pair's "
+                  "relative trajectory (0: off; not in the original)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   com->add_flag("--canon-at-crop", m->canon_at_crop, "Give each training window canon frames that place the pair as "
                 "it stands at the window's first frame, not at the sequence's (person 0's rotation and the pair's "
                 "centre kept; not in the original, whose windows start anywhere with the sequence's frames)");

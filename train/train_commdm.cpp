@@ -9,8 +9,10 @@
 #include <tuple>
 
 #include "data/humanml_dataset.h"
+#include "data/skeleton.h"
 #include "data/two_person_dataset.h"
 #include "infer/generate.h"
+#include "infer/joint_guidance.h"
 #include "nn/optim.h"
 #include "tensor/ops.h"
 #include "train/train_loop.h"
@@ -138,12 +140,74 @@ Tensor canon_l2(const Tensor& pred, const Tensor& target) {
   return mean(mul(d, d));
 }
 
+Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& other, const Tensor& mask,
+                     const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std, float canon_gain,
+                     bool root_only) {
+  PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape() && pred.shape() == other.shape() && pred.size(1) >= 2 &&
+               pred.size(2) == data::kFeatures,
+           "pair_joint_l2: expected pred, target and other (B, 1+T, ", data::kFeatures, ") of one shape with T >= 1, got ",
+           pred.shape(), ", ", target.shape(), " and ", other.shape());
+  const int64_t B = pred.size(0), T = pred.size(1) - 1, F = pred.size(2), J = root_only ? 1 : data::kJoints;
+  PM_CHECK(mask.shape() == (Shape{B, T + 1}), "pair_joint_l2: expected a mask of shape [", B, ", ", T + 1, "], got ",
+           mask.shape());
+  PM_CHECK(static_cast<int64_t>(current.size()) == B, "pair_joint_l2: expected ", B, " current persons, got ",
+           current.size());
+  PM_CHECK(mean.numel() == F && std.numel() == F, "pair_joint_l2: expected a mean and std of ", F, " values, got ",
+           mean.numel(), " and ", std.numel());
+  PM_CHECK(canon_gain > 0, "pair_joint_l2: expected a positive canon gain, got ", canon_gain);
+  // Per-row constants (B, 1, 1): which formula (the original's placement moves person 1 after
+  // rotating it, so person 0, seen from person 1, is moved before).
+  Tensor first = Tensor::empty(Shape{B, 1, 1}), second = Tensor::empty(Shape{B, 1, 1});
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t c = current[static_cast<size_t>(b)];
+    PM_CHECK(c == 0 || c == 1, "pair_joint_l2: row ", b, "'s current person must be 0 or 1, got ", c);
+    first.data()[b] = c == 0 ? 1.0f : 0.0f, second.data()[b] = c == 1 ? 1.0f : 0.0f;
+  }
+  Tensor frame_mask = Tensor::empty(Shape{B, T});
+  for (int64_t b = 0; b < B; ++b) std::copy_n(mask.data() + b * (T + 1) + 1, T, frame_mask.data() + b * T);
+  const Tensor m = mean.reshape(Shape{1, 1, F}), s = std.reshape(Shape{1, 1, F});
+  // A canon frame's pose: the yaw R(a, b) = [[a, 0, b], [0, 1, 0], [−b, 0, a]] that
+  // rotation_6d_to_matrix makes of (c0, 0, c1 | 0, 1, 0), and the translation 10·(c2, 0, c3).
+  struct Pose {
+    Tensor a, b, tx, tz;  // (B, 1, 1) each
+  };
+  auto pose = [&](const Tensor& x) {
+    auto value = [&](int k) { return mul(narrow(narrow(x, 1, 0, 1), 2, k, 1), 1.0f / canon_gain); };
+    const Tensor c0 = value(0), c1 = value(1);
+    const Tensor inv = rsqrt(add(add(mul(c0, c0), mul(c1, c1)), 1e-12f));
+    return Pose{mul(c0, inv), mul(c1, inv), mul(value(2), data::kCanonScale), mul(value(3), data::kCanonScale)};
+  };
+  // With Q = R_other·R_curᵀ = R(α, β) and Δ = t_cur − t_other: Q·(j + Δ) for current 0, Q·j + Δ
+  // for current 1 (the header's two formulas).
+  auto placed = [&](const Tensor& x, const Pose& cur, const Pose& oth) {
+    Tensor j = infer::recover_from_ric_graph(add(mul(narrow(x, 1, 1, T), s), m));  // (B, T, 22, 3)
+    if (root_only) j = narrow(j, 2, 0, 1);
+    j = j.reshape(Shape{B, T * J, 3});
+    const Tensor alpha = add(mul(oth.a, cur.a), mul(oth.b, cur.b)), beta = sub(mul(oth.b, cur.a), mul(oth.a, cur.b));
+    const Tensor dx = sub(cur.tx, oth.tx), dz = sub(cur.tz, oth.tz);
+    const Tensor ux = add(narrow(j, 2, 0, 1), mul(dx, first)), uz = add(narrow(j, 2, 2, 1), mul(dz, first));
+    const Tensor px = add(add(mul(alpha, ux), mul(beta, uz)), mul(dx, second));
+    const Tensor pz = add(sub(mul(alpha, uz), mul(beta, ux)), mul(dz, second));
+    return concat({px, narrow(j, 2, 1, 1), pz}, 2).reshape(Shape{B, T, J * 3});
+  };
+  Tensor truth;
+  Pose oth;
+  {
+    NoGradGuard no_grad;
+    oth = pose(other);
+    truth = placed(target, pose(target), oth);
+  }
+  return masked_l2(placed(pred, pose(pred), oth), truth, frame_mask);
+}
+
 TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   PM_CHECK(opt.batch > 0 && opt.steps > 0 && opt.save_every > 0, "train commdm: batch, steps and save_every must be positive");
   PM_CHECK(!opt.out.empty(), "train commdm: an output checkpoint path is required");
   PM_CHECK(opt.mode == "text" || opt.mode == "prefix", "train commdm: --mode must be text or prefix, got '", opt.mode, "'");
   PM_CHECK(opt.max_train >= 0, "train commdm: --max-train must be >= 0, got ", opt.max_train);
   PM_CHECK(opt.canon_weight >= 0, "train commdm: --canon-weight must be >= 0, got ", opt.canon_weight);
+  PM_CHECK(opt.pair_joint_weight >= 0, "train commdm: --pair-joint-weight must be >= 0, got ", opt.pair_joint_weight);
+  PM_CHECK(opt.pair_root_weight >= 0, "train commdm: --pair-root-weight must be >= 0, got ", opt.pair_root_weight);
   data::TwoPersonOptions dopt;
   dopt.mode = opt.mode == "text" ? data::TwoPersonMode::text : data::TwoPersonMode::prefix;
   dopt.max_sequences = opt.max_train;
@@ -158,6 +222,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
                              {"splits", opt.splits}, {"batch", opt.batch},   {"lr", opt.lr},
                              {"seed", opt.seed}};
   if (opt.canon_weight > 0) settings["canon_weight"] = opt.canon_weight;  // absent: 0, the original's loss
+  if (opt.pair_joint_weight > 0) settings["pair_joint_weight"] = opt.pair_joint_weight;  // absent: 0
+  if (opt.pair_root_weight > 0) settings["pair_root_weight"] = opt.pair_root_weight;     // absent: 0
   if (opt.canon_at_crop) settings["canon_at_crop"] = true;                 // absent: the sequence's frames
   if (opt.zero_canon_head) settings["zero_canon_head"] = true;             // absent: PyTorch's initialisation
   if (!opt.init_block.empty()) settings["init_block"] = opt.init_block;    // absent: a fresh block
@@ -181,6 +247,10 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("precision")) stored["precision"] = "fp32";
     now["canon_weight"] = opt.canon_weight;
     if (!stored.contains("canon_weight")) stored["canon_weight"] = 0.0;
+    now["pair_joint_weight"] = opt.pair_joint_weight;
+    if (!stored.contains("pair_joint_weight")) stored["pair_joint_weight"] = 0.0;
+    now["pair_root_weight"] = opt.pair_root_weight;
+    if (!stored.contains("pair_root_weight")) stored["pair_root_weight"] = 0.0;
     now["canon_at_crop"] = opt.canon_at_crop;
     if (!stored.contains("canon_at_crop")) stored["canon_at_crop"] = false;
     now["zero_canon_head"] = opt.zero_canon_head;
@@ -316,6 +386,12 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     const Tensor x0_hat = model->forward_persons({x_t, other_t}, tt, text, uncond, {0}, roles, words)[0];
     Tensor loss = masked_l2(x0_hat, d.motion, d.mask);
     if (opt.canon_weight > 0) loss = add(loss, mul(canon_l2(x0_hat, d.motion), static_cast<float>(opt.canon_weight)));
+    const std::vector<int64_t> current(d.person_ids.begin(), d.person_ids.end());
+    for (const auto& [weight, root_only] : {std::pair{opt.pair_joint_weight, false}, std::pair{opt.pair_root_weight, true}})
+      if (weight > 0)
+        loss = add(loss, mul(pair_joint_l2(x0_hat, d.motion, d.other_motion, d.mask, current, ds.mean(), ds.std_dev(),
+                                           model->com_config.canon_gain, root_only),
+                             static_cast<float>(weight)));
     loss.backward();
     adam.step();
     ++step;

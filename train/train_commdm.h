@@ -12,6 +12,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "infer/diffusion.h"
 #include "nn/commdm.h"
@@ -57,6 +58,16 @@ struct ComMdmTrainOptions {
   // role_emb), not Linear's ±1/√|V|, which left the words twenty times smaller than the other
   // terms of the canon token. Stored in the run's record.
   bool zero_canon_head = false;
+  // Ours, not the original's (0, the default): add pair_joint_weight × pair_joint_l2 (below), the
+  // current person's joints placed relative to the other person, in metres², to the loss. The
+  // original's loss is on features: the root's velocities and the 4 canon numbers, whose errors
+  // only show in the pair's placement once integrated and decoded, where the interaction
+  // statistics (distance, hand contact, interpenetration) are measured. Stored in the run's record.
+  double pair_joint_weight = 0;
+  // Ours (0, the default): the same placed error on the root (the pelvis) only, pair_joint_l2 with
+  // root_only: the pair's relative trajectory, leaving the body's pose to the features' loss.
+  // Stored in the run's record.
+  double pair_root_weight = 0;
   // Ours: a fresh run whose block starts from this ComMDM checkpoint's (whole or block-only)
   // instead of a fresh initialisation, with a fresh optimizer at step 0: a packed block, which
   // keeps no optimizer state, trained further. Its block must have this run's shape and options
@@ -80,5 +91,21 @@ Tensor prefix_noise_filter(int64_t T1, int64_t F, int64_t prefix);
 // The mean squared error of the canon frame's 4 numbers, (B, T1, F) → []: Σ_b Σ_k<4 (pred −
 // target)²[b, 0, k] / (4·B).
 Tensor canon_l2(const Tensor& pred, const Tensor& target);
+
+// The current person's joints placed relative to the other person, as data::place_person1 places
+// person 1: pred, target and other are (B, 1+T, F) rows in the diffusion's space (canon frame
+// first, divided by canon_gain to decode; frames normalised with mean and std), current[b] the
+// current person (0 or 1) of row b, mask (B, 1+T) the valid frames (frame 0, the canon, is not
+// used). The other person's canon is target's partner `other` (ground truth); the current person
+// enters with its predicted canon and joints (recover_from_ric_graph of pred) and with its true
+// ones, and the loss is masked_l2 of the two placements' (B, T, 22·3) coordinates:
+//   current 1:  M̂·ĵ + d̂       against  M·j + d        (M = R0·R1ᵀ, d = t1 − t0)
+//   current 0:  M̂ᵀ·(ĵ − d̂)    against  Mᵀ·(j − d)     (person 0 in person 1's placed frame)
+// so every row compares the current person with the other person held where the data has it.
+// Rigid in the other's frame, so an error of e metres in the placement costs e² per coordinate.
+// root_only: the root joint's (B, T, 3) coordinates only.
+Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& other, const Tensor& mask,
+                     const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std, float canon_gain,
+                     bool root_only = false);
 
 }  // namespace pm::train

@@ -4,15 +4,19 @@
 // with a clear message.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
 #include "data/synth/corpus.h"
 #include "data/two_person_dataset.h"
 #include "nn/commdm.h"
+#include "data/motion_repr.h"
 #include "support/expect.h"
+#include "support/gradcheck.h"
 #include "support/temp_dir.h"
 #include "tensor/kernels/gemm_bf16.h"
+#include "tensor/ops.h"
 #include "train/train_commdm.h"
 
 namespace pm {
@@ -43,6 +47,29 @@ class TrainComMdm : public testing::TempDirTest {
     o.block.split = 1, o.block.heads = 2, o.block.ff_size = 20;
     o.batch = 3, o.steps = steps, o.save_every = 4, o.lr = 1e-3, o.seed = 9;
     return o;
+  }
+  // A loss term's weight option (key: its name in the run's record, --key with dashes): the first
+  // step's loss grows linearly in it (the same weights, batches, noise and t); it is stored only
+  // when positive, must match to resume, and a negative one is refused.
+  void expect_loss_weight(double train::ComMdmTrainOptions::*weight, const std::string& key) const {
+    std::string flag = "--" + key;
+    std::replace(flag.begin(), flag.end(), '_', '-');
+    train::ComMdmTrainOptions plain = options(key + "0.h5", 1), weighted = options(key + "1.h5", 1),
+                              heavy = options(key + "3.h5", 1);
+    weighted.*weight = 1.0, heavy.*weight = 3.0;
+    const double l0 = train::train_commdm(plain).loss, l1 = train::train_commdm(weighted).loss,
+                 l3 = train::train_commdm(heavy).loss;
+    EXPECT_GT(l1, l0) << key;
+    EXPECT_NEAR(l3 - l0, 3.0 * (l1 - l0), 1e-5 * l3) << key;
+    EXPECT_EQ(nn::load_checkpoint(weighted.out).config.at("train_commdm").at(key), 1.0);
+    EXPECT_FALSE(nn::load_checkpoint(plain.out).config.at("train_commdm").contains(key));
+    train::ComMdmTrainOptions other = weighted;
+    other.steps = 2, other.resume = true, other.*weight = 0.0;
+    testing::expect_error([&] { train::train_commdm(other); }, {flag + ": the run used 1.0, this run asks for 0.0"});
+    other.*weight = 1.0;
+    EXPECT_EQ(train::train_commdm(other).step, 2) << key;
+    weighted.*weight = -1.0, weighted.out = path(key + "neg.h5");
+    testing::expect_error([&] { train::train_commdm(weighted); }, {flag + " must be >= 0", "-1"});
   }
   std::unique_ptr<nn::Mdm> prior_;
 };
@@ -179,20 +206,142 @@ TEST_F(TrainComMdm, CanonWeightAddsTheCanonNumbersErrorAndMustMatchToResume) {
   EXPECT_FLOAT_EQ(train::canon_l2(pred, target).item(), (1.0f + 4.0f + 9.0f) / 8.0f);
   testing::expect_error([&] { train::canon_l2(pred, Tensor::zeros(Shape{2, 3, 5})); }, {"canon_l2", "[2, 3, 5]"});
 
-  train::ComMdmTrainOptions plain = options("w0.h5", 1), weighted = options("w1.h5", 1), heavy = options("w3.h5", 1);
-  weighted.canon_weight = 1.0, heavy.canon_weight = 3.0;
-  const double l0 = train::train_commdm(plain).loss, l1 = train::train_commdm(weighted).loss,
-               l3 = train::train_commdm(heavy).loss;
-  // The same first step (same weights, batches, noise and t): the added term is linear in the weight.
-  EXPECT_GT(l1, l0);
-  EXPECT_NEAR(l3 - l0, 3.0 * (l1 - l0), 1e-5 * l3);
-  EXPECT_EQ(nn::load_checkpoint(weighted.out).config.at("train_commdm").at("canon_weight"), 1.0);
-  EXPECT_FALSE(nn::load_checkpoint(plain.out).config.at("train_commdm").contains("canon_weight"));
-  train::ComMdmTrainOptions other = weighted;
-  other.steps = 2, other.resume = true, other.canon_weight = 0.0;
-  testing::expect_error([&] { train::train_commdm(other); }, {"--canon-weight: the run used 1.0, this run asks for 0.0"});
-  weighted.canon_weight = -1.0, weighted.out = path("wneg.h5");
-  testing::expect_error([&] { train::train_commdm(weighted); }, {"--canon-weight must be >= 0", "-1"});
+  expect_loss_weight(&train::ComMdmTrainOptions::canon_weight, "canon_weight");
+}
+
+// pair_joint_l2: the placement of the header, by hand with data::place_person1 and decode_canon (in
+// double), for rows of both current persons; zero at the truth; a placement off by δ metres costs
+// δ²/3 (the mean over x, y, z); the same for the root alone; its gradient by central differences.
+struct PairRows {
+  Tensor pred, target, other, mask, mean, std;
+  std::vector<int64_t> current;
+  float gain = 3.0f;
+};
+
+PairRows pair_rows() {
+  const int64_t B = 4, T1 = 6, F = data::kFeatures;
+  PairRows r;
+  Generator g(17);
+  auto rows = [&](float canon_scale) {
+    Tensor x = mul(Tensor::randn(Shape{B, T1, F}, g), 0.3f);
+    for (int64_t b = 0; b < B; ++b)
+      for (int k = 0; k < F; ++k) x.data()[b * T1 * F + k] = k < 4 ? x.data()[b * T1 * F + k] * canon_scale : 0.0f;
+    return x;
+  };
+  r.target = rows(r.gain);  // canon numbers of about ±0.3 in the diffusion's space: ±0.1 decoded, ±1 m
+  r.other = rows(r.gain);
+  r.pred = add(r.target, mul(rows(0.5f * r.gain), 0.5f));
+  r.mean = mul(Tensor::randn(Shape{F}, g), 0.1f);
+  r.std = add(mul(Tensor::rand(Shape{F}, g), 0.5f), 0.5f);
+  r.mask = Tensor::ones(Shape{B, T1});
+  r.mask.data()[1 * T1 + 5] = 0.0f, r.mask.data()[1 * T1 + 4] = 0.0f;  // row 1: 3 valid frames
+  r.current = {0, 1, 1, 0};
+  return r;
+}
+
+// count: the first `count` of the 22 joints (1: the root only).
+double pair_joint_l2_by_hand(const PairRows& r, int64_t count) {
+  const int64_t B = r.pred.size(0), T1 = r.pred.size(1), T = T1 - 1, F = r.pred.size(2), J = data::kJoints;
+  auto canon = [&](const Tensor& x, int64_t b) {
+    Tensor c = Tensor::zeros(Shape{F});
+    for (int k = 0; k < 4; ++k) c.data()[k] = x.data()[b * T1 * F + k] / r.gain;
+    return c;
+  };
+  auto joints = [&](const Tensor& x, int64_t b) {
+    Tensor f = Tensor::empty(Shape{T, F});
+    for (int64_t t = 0; t < T; ++t)
+      for (int64_t k = 0; k < F; ++k)
+        f.data()[t * F + k] = x.data()[(b * T1 + 1 + t) * F + k] * r.std.data()[k] + r.mean.data()[k];
+    return data::recover_from_ric(f);  // (T, J, 3)
+  };
+  // Person 0 seen from person 1's placed frame: Mᵀ·(j − d), M = R0·R1ᵀ, d = t1 − t0.
+  auto from_person1 = [&](const Tensor& j0, const Tensor& c0, const Tensor& c1) {
+    const data::CanonPose a = data::decode_canon(c0), p = data::decode_canon(c1);
+    Tensor out = Tensor::empty(j0.shape());
+    for (int64_t n = 0; n < j0.numel() / 3; ++n) {
+      double v[3];
+      for (int i = 0; i < 3; ++i) v[i] = j0.data()[3 * n + i] - (p.translation[i] - a.translation[i]);
+      for (int i = 0; i < 3; ++i) {  // (Mᵀ v)_i = Σ_k M[k][i] v_k, M[k][i] = Σ_l R0[k][l] R1[i][l]
+        double acc = 0;
+        for (int k = 0; k < 3; ++k) {
+          double mki = 0;
+          for (int l = 0; l < 3; ++l) mki += static_cast<double>(a.rotation[3 * k + l]) * p.rotation[3 * i + l];
+          acc += mki * v[k];
+        }
+        out.data()[3 * n + i] = static_cast<float>(acc);
+      }
+    }
+    return out;
+  };
+  double total = 0;
+  for (int64_t b = 0; b < B; ++b) {
+    const Tensor oc = canon(r.other, b);
+    auto place = [&](const Tensor& x) {
+      return r.current[static_cast<size_t>(b)] == 1 ? data::place_person1(joints(x, b), oc, canon(x, b))
+                                                   : from_person1(joints(x, b), canon(x, b), oc);
+    };
+    const Tensor p = place(r.pred), q = place(r.target);
+    double err = 0, valid = 0;
+    for (int64_t t = 0; t < T; ++t) {
+      if (r.mask.data()[b * T1 + 1 + t] == 0.0f) continue;
+      valid += 1;
+      for (int64_t i = 0; i < count * 3; ++i) {
+        const double d = static_cast<double>(p.data()[t * J * 3 + i]) - q.data()[t * J * 3 + i];
+        err += d * d;
+      }
+    }
+    total += err / (valid * static_cast<double>(count) * 3);
+  }
+  return total / static_cast<double>(B);
+}
+
+TEST(PairJointL2, PlacesTheCurrentPersonAsPlacePerson1Does) {
+  const PairRows r = pair_rows();
+  auto loss = [&](const Tensor& pred, bool root_only = false) {
+    return train::pair_joint_l2(pred, r.target, r.other, r.mask, r.current, r.mean, r.std, r.gain, root_only).item();
+  };
+  const double want = pair_joint_l2_by_hand(r, data::kJoints), want_root = pair_joint_l2_by_hand(r, 1);
+  EXPECT_GT(want, 0.01);
+  EXPECT_GT(want_root, 0.01);
+  EXPECT_GT(std::abs(want - want_root), 1e-4 * want);  // the placement dominates both, but the body counts too
+  // Float against double over a few frames of integrated roots and turned joints: 1e-5 relative.
+  EXPECT_NEAR(loss(r.pred), want, 1e-5 * want);
+  EXPECT_NEAR(loss(r.pred, true), want_root, 1e-5 * want_root);
+  EXPECT_EQ(loss(r.target), 0.0);
+  // The current person's canon translation off by δ = 0.5 m along x: every placed joint moves by
+  // 0.5 m (rotated for current 0), so each coordinate costs δ²/3 on average.
+  Tensor shifted = r.target.clone();
+  const int64_t T1 = r.target.size(1), F = r.target.size(2);
+  for (int64_t b = 0; b < 4; ++b) shifted.data()[b * T1 * F + 2] += 0.05f * r.gain;
+  EXPECT_NEAR(loss(shifted), 0.25 / 3.0, 1e-5);
+  EXPECT_NEAR(loss(shifted, true), 0.25 / 3.0, 1e-5);
+  testing::expect_error([&] { train::pair_joint_l2(r.pred, r.target, r.other, r.mask, {0, 1}, r.mean, r.std, 1.0f); },
+                        {"pair_joint_l2", "expected 4 current persons, got 2"});
+  testing::expect_error([&] { train::pair_joint_l2(r.pred, r.target, r.other, r.mask, {0, 1, 2, 0}, r.mean, r.std, 1.0f); },
+                        {"row 2's current person must be 0 or 1, got 2"});
+  testing::expect_error(
+      [&] { train::pair_joint_l2(r.pred, r.target, narrow(r.other, 1, 0, 5), r.mask, r.current, r.mean, r.std, 1.0f); },
+      {"pair_joint_l2", "[4, 5, 263]"});
+}
+
+TEST(PairJointL2, GradientMatchesFiniteDifferences) {
+  PairRows r = pair_rows();
+  r.pred.set_requires_grad(true);
+  testing::GradcheckOptions o;
+  o.max_checks = 600;
+  for (bool root_only : {false, true})
+    EXPECT_TRUE(testing::gradcheck(
+        [&](const std::vector<Tensor>& in) {
+          return train::pair_joint_l2(in[0], r.target, r.other, r.mask, r.current, r.mean, r.std, r.gain, root_only);
+        },
+        {r.pred}, o))
+        << "root_only " << root_only;
+}
+
+// --pair-joint-weight: the first step's loss grows linearly in the weight; stored, must match to resume.
+TEST_F(TrainComMdm, PairJointWeightAddsThePlacedJointsErrorAndMustMatchToResume) {
+  expect_loss_weight(&train::ComMdmTrainOptions::pair_joint_weight, "pair_joint_weight");
+  expect_loss_weight(&train::ComMdmTrainOptions::pair_root_weight, "pair_root_weight");
 }
 
 // --canon-at-crop: the same first batch with each window's own canon frames gives another loss; the
@@ -261,7 +410,9 @@ TEST_F(TrainComMdm, InitBlockStartsFromAnotherRunsBlockWithAFreshOptimizer) {
   for (const auto& [k, v] : after) {
     const std::vector<float>& w = before.at(k);
     for (size_t i = 0; i < v.size(); ++i) moved = std::max(moved, std::abs(v[i] - w[i]));
-    if (k.rfind("multi_person.", 0) != 0) EXPECT_EQ(v, w) << k;  // the prior is the same, bit for bit
+    if (k.rfind("multi_person.", 0) != 0) {
+      EXPECT_EQ(v, w) << k;  // the prior is the same, bit for bit
+    }
   }
   EXPECT_GT(moved, 0.0f);
   EXPECT_LE(moved, static_cast<float>(next.lr) * 1.001f);
