@@ -228,7 +228,7 @@ PairRows pair_rows() {
       for (int k = 0; k < F; ++k) x.data()[b * T1 * F + k] = k < 4 ? x.data()[b * T1 * F + k] * canon_scale : 0.0f;
     return x;
   };
-  r.target = rows(r.gain);  // canon numbers of about ±0.3 in the diffusion's space: ±0.1 decoded, ±1 m
+  r.target = rows(r.gain);  // canon numbers of about ±0.9 in the diffusion's space: ±0.3 in the frame, ±3 m
   r.other = rows(r.gain);
   r.pred = add(r.target, mul(rows(0.5f * r.gain), 0.5f));
   r.mean = mul(Tensor::randn(Shape{F}, g), 0.1f);
