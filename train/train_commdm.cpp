@@ -140,14 +140,14 @@ Tensor canon_l2(const Tensor& pred, const Tensor& target) {
   return mean(mul(d, d));
 }
 
-Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& other, const Tensor& mask,
-                     const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std, float canon_gain,
-                     bool root_only) {
+PairPlacements pair_placements(const Tensor& pred, const Tensor& target, const Tensor& other, const Tensor& mask,
+                               const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std,
+                               float canon_gain) {
   PM_CHECK(pred.ndim() == 3 && pred.shape() == target.shape() && pred.shape() == other.shape() && pred.size(1) >= 2 &&
                pred.size(2) == data::kFeatures,
            "pair_joint_l2: expected pred, target and other (B, 1+T, ", data::kFeatures, ") of one shape with T >= 1, got ",
            pred.shape(), ", ", target.shape(), " and ", other.shape());
-  const int64_t B = pred.size(0), T = pred.size(1) - 1, F = pred.size(2), J = root_only ? 1 : data::kJoints;
+  const int64_t B = pred.size(0), T = pred.size(1) - 1, F = pred.size(2);
   PM_CHECK(mask.shape() == (Shape{B, T + 1}), "pair_joint_l2: expected a mask of shape [", B, ", ", T + 1, "], got ",
            mask.shape());
   PM_CHECK(static_cast<int64_t>(current.size()) == B, "pair_joint_l2: expected ", B, " current persons, got ",
@@ -155,16 +155,17 @@ Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& oth
   PM_CHECK(mean.numel() == F && std.numel() == F, "pair_joint_l2: expected a mean and std of ", F, " values, got ",
            mean.numel(), " and ", std.numel());
   PM_CHECK(canon_gain > 0, "pair_joint_l2: expected a positive canon gain, got ", canon_gain);
-  // Per-row constants (B, 1, 1): which formula (the original's placement moves person 1 after
-  // rotating it, so person 0, seen from person 1, is moved before).
-  Tensor first = Tensor::empty(Shape{B, 1, 1}), second = Tensor::empty(Shape{B, 1, 1});
+  // Per-row constants (B, 1, 1), which formula: the original's placement moves person 1 after
+  // rotating it, so person 0, seen from person 1, is moved before.
+  Tensor cur0 = Tensor::empty(Shape{B, 1, 1}), cur1 = Tensor::empty(Shape{B, 1, 1});
   for (int64_t b = 0; b < B; ++b) {
     const int64_t c = current[static_cast<size_t>(b)];
     PM_CHECK(c == 0 || c == 1, "pair_joint_l2: row ", b, "'s current person must be 0 or 1, got ", c);
-    first.data()[b] = c == 0 ? 1.0f : 0.0f, second.data()[b] = c == 1 ? 1.0f : 0.0f;
+    cur0.data()[b] = c == 0 ? 1.0f : 0.0f, cur1.data()[b] = c == 1 ? 1.0f : 0.0f;
   }
-  Tensor frame_mask = Tensor::empty(Shape{B, T});
-  for (int64_t b = 0; b < B; ++b) std::copy_n(mask.data() + b * (T + 1) + 1, T, frame_mask.data() + b * T);
+  PairPlacements out;
+  out.mask = Tensor::empty(Shape{B, T});
+  for (int64_t b = 0; b < B; ++b) std::copy_n(mask.data() + b * (T + 1) + 1, T, out.mask.data() + b * T);
   const Tensor m = mean.reshape(Shape{1, 1, F}), s = std.reshape(Shape{1, 1, F});
   // A canon frame's pose: the yaw R(a, b) = [[a, 0, b], [0, 1, 0], [−b, 0, a]] that
   // rotation_6d_to_matrix makes of (c0, 0, c1 | 0, 1, 0), and the translation 10·(c2, 0, c3).
@@ -179,25 +180,36 @@ Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& oth
   };
   // With Q = R_other·R_curᵀ = R(α, β) and Δ = t_cur − t_other: Q·(j + Δ) for current 0, Q·j + Δ
   // for current 1 (the header's two formulas).
+  const int64_t J = data::kJoints;
   auto placed = [&](const Tensor& x, const Pose& cur, const Pose& oth) {
-    Tensor j = infer::recover_from_ric_graph(add(mul(narrow(x, 1, 1, T), s), m));  // (B, T, 22, 3)
-    if (root_only) j = narrow(j, 2, 0, 1);
-    j = j.reshape(Shape{B, T * J, 3});
+    const Tensor j = infer::recover_from_ric_graph(add(mul(narrow(x, 1, 1, T), s), m)).reshape(Shape{B, T * J, 3});
     const Tensor alpha = add(mul(oth.a, cur.a), mul(oth.b, cur.b)), beta = sub(mul(oth.b, cur.a), mul(oth.a, cur.b));
     const Tensor dx = sub(cur.tx, oth.tx), dz = sub(cur.tz, oth.tz);
-    const Tensor ux = add(narrow(j, 2, 0, 1), mul(dx, first)), uz = add(narrow(j, 2, 2, 1), mul(dz, first));
-    const Tensor px = add(add(mul(alpha, ux), mul(beta, uz)), mul(dx, second));
-    const Tensor pz = add(sub(mul(alpha, uz), mul(beta, ux)), mul(dz, second));
-    return concat({px, narrow(j, 2, 1, 1), pz}, 2).reshape(Shape{B, T, J * 3});
+    const Tensor ux = add(narrow(j, 2, 0, 1), mul(dx, cur0)), uz = add(narrow(j, 2, 2, 1), mul(dz, cur0));
+    const Tensor px = add(add(mul(alpha, ux), mul(beta, uz)), mul(dx, cur1));
+    const Tensor pz = add(sub(mul(alpha, uz), mul(beta, ux)), mul(dz, cur1));
+    return concat({px, narrow(j, 2, 1, 1), pz}, 2).reshape(Shape{B, T, J, 3});
   };
-  Tensor truth;
   Pose oth;
   {
     NoGradGuard no_grad;
     oth = pose(other);
-    truth = placed(target, pose(target), oth);
+    out.truth = placed(target, pose(target), oth);
   }
-  return masked_l2(placed(pred, pose(pred), oth), truth, frame_mask);
+  out.pred = placed(pred, pose(pred), oth);
+  return out;
+}
+
+Tensor PairPlacements::joint_l2(bool root_only) const {
+  const int64_t B = pred.size(0), T = pred.size(1), J = root_only ? 1 : pred.size(2);
+  auto coords = [&](const Tensor& x) { return (root_only ? narrow(x, 2, 0, 1) : x).reshape(Shape{B, T, J * 3}); };
+  return masked_l2(coords(pred), coords(truth), mask);
+}
+
+Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& other, const Tensor& mask,
+                     const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std, float canon_gain,
+                     bool root_only) {
+  return pair_placements(pred, target, other, mask, current, mean, std, canon_gain).joint_l2(root_only);
 }
 
 TrainResult train_commdm(const ComMdmTrainOptions& opt) {
@@ -386,12 +398,13 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     const Tensor x0_hat = model->forward_persons({x_t, other_t}, tt, text, uncond, {0}, roles, words)[0];
     Tensor loss = masked_l2(x0_hat, d.motion, d.mask);
     if (opt.canon_weight > 0) loss = add(loss, mul(canon_l2(x0_hat, d.motion), static_cast<float>(opt.canon_weight)));
-    const std::vector<int64_t> current(d.person_ids.begin(), d.person_ids.end());
-    for (const auto& [weight, root_only] : {std::pair{opt.pair_joint_weight, false}, std::pair{opt.pair_root_weight, true}})
-      if (weight > 0)
-        loss = add(loss, mul(pair_joint_l2(x0_hat, d.motion, d.other_motion, d.mask, current, ds.mean(), ds.std_dev(),
-                                           model->com_config.canon_gain, root_only),
-                             static_cast<float>(weight)));
+    if (opt.pair_joint_weight > 0 || opt.pair_root_weight > 0) {  // one placement serves both terms
+      const PairPlacements placed =
+          pair_placements(x0_hat, d.motion, d.other_motion, d.mask, std::vector<int64_t>(d.person_ids.begin(), d.person_ids.end()),
+                          ds.mean(), ds.std_dev(), model->com_config.canon_gain);
+      if (opt.pair_joint_weight > 0) loss = add(loss, mul(placed.joint_l2(false), static_cast<float>(opt.pair_joint_weight)));
+      if (opt.pair_root_weight > 0) loss = add(loss, mul(placed.joint_l2(true), static_cast<float>(opt.pair_root_weight)));
+    }
     loss.backward();
     adam.step();
     ++step;

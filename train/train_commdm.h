@@ -108,4 +108,14 @@ Tensor pair_joint_l2(const Tensor& pred, const Tensor& target, const Tensor& oth
                      const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std, float canon_gain,
                      bool root_only = false);
 
+// pair_joint_l2's two placements, computed once for both loss terms: pred and truth (B, T, 22, 3)
+// (truth records no graph), mask (B, T) the valid frames.
+struct PairPlacements {
+  Tensor pred, truth, mask;
+  Tensor joint_l2(bool root_only) const;  // pair_joint_l2 of these placements
+};
+PairPlacements pair_placements(const Tensor& pred, const Tensor& target, const Tensor& other, const Tensor& mask,
+                               const std::vector<int64_t>& current, const Tensor& mean, const Tensor& std,
+                               float canon_gain);
+
 }  // namespace pm::train

@@ -8,10 +8,10 @@
 #include <cmath>
 #include <map>
 
+#include "data/motion_repr.h"
 #include "data/synth/corpus.h"
 #include "data/two_person_dataset.h"
 #include "nn/commdm.h"
-#include "data/motion_repr.h"
 #include "support/expect.h"
 #include "support/gradcheck.h"
 #include "support/temp_dir.h"
@@ -303,7 +303,9 @@ TEST(PairJointL2, PlacesTheCurrentPersonAsPlacePerson1Does) {
   const double want = pair_joint_l2_by_hand(r, data::kJoints), want_root = pair_joint_l2_by_hand(r, 1);
   EXPECT_GT(want, 0.01);
   EXPECT_GT(want_root, 0.01);
-  EXPECT_GT(std::abs(want - want_root), 1e-4 * want);  // the placement dominates both, but the body counts too
+  // The placement dominates both, but the body counts too: they differ by more than ten times the
+  // 1e-5 relative tolerance below, so those checks tell the root's loss from the whole body's.
+  EXPECT_GT(std::abs(want - want_root), 1e-4 * want);
   // Float against double over a few frames of integrated roots and turned joints: 1e-5 relative.
   EXPECT_NEAR(loss(r.pred), want, 1e-5 * want);
   EXPECT_NEAR(loss(r.pred, true), want_root, 1e-5 * want_root);
