@@ -190,6 +190,11 @@ void add_train(CLI::App& app) {
   com->add_flag("--canon-at-crop", m->canon_at_crop, "Give each training window canon frames that place the pair as "
                 "it stands at the window's first frame, not at the sequence's (person 0's rotation and the pair's "
                 "centre kept; not in the original, whose windows start anywhere with the sequence's frames)");
+  com->add_flag("--order-by-side", m->order_by_side, "Order each training window's persons so that person 1 stands "
+                "to person 0's +x side where swapping them changes it by more than 0.2 m (a pair side by side; not in "
+                "the original, which keeps the files' order)");
+  com->add_flag("--no-mirrors", m->no_mirrors, "Leave the mirrored sequences out of training (the original trains on "
+                "them too; a mirror swaps the hands and the side a pair stands or passes on)");
   com->add_flag("--zero-canon-head", m->zero_canon_head, "Start the canon head at zero and the block's bag of words "
                 "at an embedding's scale (a fresh run; repeat it with --resume, which checks the run's record; not in the "
                 "original, which initialises both as PyTorch does)");

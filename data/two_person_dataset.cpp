@@ -126,6 +126,40 @@ std::array<Tensor, 2> canon_frames_at(const Tensor& canon0, const Tensor& canon1
   return out;
 }
 
+std::array<Tensor, 2> swap_canon_frames(const Tensor& canon0, const Tensor& canon1) {
+  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues,
+           "swap_canon_frames: expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(),
+           " and ", canon1.shape());
+  const CanonPose c0 = decode_canon(canon0), c1 = decode_canon(canon1);
+  Mat3 R0, R1;
+  for (size_t i = 0; i < 9; ++i) R0[i] = c0.rotation[i], R1[i] = c1.rotation[i];
+  const Vec3 t0 = {c0.translation[0], c0.translation[1], c0.translation[2]};
+  const Vec3 t1 = {c1.translation[0], c1.translation[1], c1.translation[2]};
+  const Mat3 Mt = transpose(matmul(R0, transpose(R1)));
+  const Vec3 d2 = -1.0 * matvec(Mt, t1 - t0), centre = 0.5 * (t0 + t1);
+  const Vec3 t0n = centre - 0.5 * d2, t1n = centre + 0.5 * d2;
+  std::array<Tensor, 2> out = {canon1.clone(), canon0.clone()};  // the rotation numbers trade places
+  float* f0 = out[0].data();
+  f0[2] = static_cast<float>(t0n[0] / kCanonScale), f0[3] = static_cast<float>(t0n[2] / kCanonScale);
+  float* f1 = out[1].data();
+  f1[2] = static_cast<float>(t1n[0] / kCanonScale), f1[3] = static_cast<float>(t1n[2] / kCanonScale);
+  return out;
+}
+
+double side_offset(const Tensor& canon0, const Tensor& canon1) {
+  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues,
+           "side_offset: expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(),
+           " and ", canon1.shape());
+  return static_cast<double>(decode_canon(canon1).translation[0]) - decode_canon(canon0).translation[0];
+}
+
+bool order_by_side(std::array<Tensor, 2>& canon) {
+  std::array<Tensor, 2> swapped = swap_canon_frames(canon[0], canon[1]);
+  if (side_offset(swapped[0], swapped[1]) <= side_offset(canon[0], canon[1]) + kSideMargin) return false;
+  canon = std::move(swapped);
+  return true;
+}
+
 // ---------------------------------------------------------------------------------------------
 // The dataset.
 
@@ -320,14 +354,16 @@ TwoPersonDataset::Item TwoPersonDataset::get(int64_t index, Generator& rng) cons
   item.name = s.name;
   if (!s.captions.empty()) item.caption = s.captions[uniform_below(rng, s.captions.size())];
   Tensor* out[2] = {&item.motion, &item.other_motion};
-  const std::array<Tensor, 2> canon =
+  std::array<Tensor, 2> canon =
       opt_.canon_at_crop ? canon_frames(seq, offset) : std::array<Tensor, 2>{s.canon[0], s.canon[1]};
+  const Tensor* motion[2] = {&s.motion[0], &s.motion[1]};
+  if (opt_.order_by_side && order_by_side(canon)) std::swap(motion[0], motion[1]);  // `cur`: a position in the new order
   for (int k = 0; k < 2; ++k) {
     const int person = k == 0 ? cur : 1 - cur;
     *out[k] = Tensor::zeros(Shape{1 + padded, kFeatures});  // (1 + T, F)
     float* dst = out[k]->data();
     std::memcpy(dst, canon[static_cast<size_t>(person)].data(), kFeatures * sizeof(float));
-    std::memcpy(dst + kFeatures, s.motion[person].data() + offset * kFeatures,
+    std::memcpy(dst + kFeatures, motion[person]->data() + offset * kFeatures,
                 static_cast<size_t>(frames * kFeatures) * sizeof(float));
   }
   return item;

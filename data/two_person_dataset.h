@@ -27,6 +27,7 @@ namespace pm::data {
 
 constexpr int kCanonValues = 4;    // entries of the canon frame that carry data
 constexpr float kCanonScale = 10;  // the frame stores the 9-vector's entries divided by this
+constexpr double kSideMargin = 0.2;  // metres; TwoPersonOptions::order_by_side
 
 // pytorch3d's rotation_6d_to_matrix: Gram–Schmidt on the two 3-vectors, the results as the
 // matrix's rows (b1; b2; b1 × b2). Row-major 3×3. Degenerate inputs give zero rows, not NaN, as
@@ -73,6 +74,23 @@ struct RootPose {
 std::array<Tensor, 2> canon_frames_at(const Tensor& canon0, const Tensor& canon1, const RootPose& root0,
                                       const RootPose& root1);
 
+// The same pair with its persons in the other order: frames for (person 1, person 0) whose
+// placement is the inverse of the pair's. With M = R0·R1ᵀ and d = t1 − t0, the new person 0 takes
+// R1 and the new person 1 R0 (so M' = Mᵀ), d' = −Mᵀ·d, and the pair keeps its centre; then
+// place_person1 maps x to Mᵀ·(x − d), the pair moved rigidly (tested). Swapping twice gives the
+// frames back.
+std::array<Tensor, 2> swap_canon_frames(const Tensor& canon0, const Tensor& canon1);
+
+// Where place_person1 puts person 1's root when it starts at the origin, across person 0's first
+// heading: the x of d = t1 − t0 in metres (person 0 faces +z at its first frame). For two persons
+// facing the same way, swapping them negates it; facing each other, it does not change.
+double side_offset(const Tensor& canon0, const Tensor& canon1);
+
+// TwoPersonOptions::order_by_side for one pair's frames: swaps them (swap_canon_frames) where that
+// moves person 1 to person 0's +x side by more than kSideMargin, and says whether it did (the
+// caller then swaps the persons' motions too).
+bool order_by_side(std::array<Tensor, 2>& canon);
+
 // ---------------------------------------------------------------------------------------------
 // The dataset.
 
@@ -95,6 +113,11 @@ struct TwoPersonOptions {
   // Ours (false: the original): each item's canon frames describe the persons at the window's
   // first frame (canon_frames_at), not at the sequence's.
   bool canon_at_crop = false;
+  // Ours (false: the original): swap an item's persons where that moves person 1 to person 0's +x
+  // side (side_offset) by more than kSideMargin, so that a pair walking side by side, which the
+  // corpus (and its mirrors) puts either way round, comes in one order. Pairs whose side does not
+  // change with the order (facing each other, or in line) keep the files' order.
+  bool order_by_side = false;
   std::string mean_path;  // empty: <root>/Mean.npy (the HumanML3D statistics)
   std::string std_path;   // empty: <root>/Std.npy
   // Given (F each): used instead of any file. A model's own normalisation: the block must see data
@@ -108,7 +131,7 @@ class TwoPersonDataset {
     Tensor motion;        // (1 + T, F): the current person, canon frame first, then normalised frames
     Tensor other_motion;  // (1 + T, F): the other person, same frames
     int64_t length = 0;   // 1 + frames (the canon frame counts), as pw3d_collate's lengths
-    int person_id = 0;    // which file (p0 or p1) is the current person
+    int person_id = 0;    // which file (p0 or p1) is the current person (with order_by_side: which of the two in the item's order)
     std::string caption;  // empty where the sequence has none (the test split)
     std::string name;     // the sequence, e.g. "downtown_walking_00" or "..._M"
   };

@@ -34,7 +34,7 @@ struct Windows {
 // With at_crop each window gets the canon frames of its first frame (data::canon_frames_at), else
 // the sequence's.
 Windows stack_windows(const data::TwoPersonDataset& ds, const std::vector<std::pair<int64_t, int64_t>>& at,
-                      int64_t frames, bool at_crop = false) {
+                      int64_t frames, bool at_crop = false, bool by_side = false) {
   PM_CHECK(!at.empty(), "eval commdm: no sequence has ", frames, " frames");
   Windows w;
   const int64_t S = static_cast<int64_t>(at.size()), F = data::kFeatures;
@@ -42,12 +42,13 @@ Windows stack_windows(const data::TwoPersonDataset& ds, const std::vector<std::p
   for (int64_t s = 0; s < S; ++s) {
     const auto [q, off] = at[static_cast<size_t>(s)];
     w.seq.push_back(q);
-    const std::array<Tensor, 2> canon =
+    std::array<Tensor, 2> canon =
         at_crop ? ds.canon_frames(q, off) : std::array<Tensor, 2>{ds.canon_frame(q, 0), ds.canon_frame(q, 1)};
+    const bool swap = by_side && data::order_by_side(canon);  // in the order the block was trained in
     for (int p = 0; p < 2; ++p) {
       float* row = w.z.data() + (p * S + s) * (1 + frames) * F;
       std::memcpy(row, canon[static_cast<size_t>(p)].data(), sizeof(float) * F);
-      std::memcpy(row + F, ds.motion(q, p).data() + off * F, sizeof(float) * frames * F);
+      std::memcpy(row + F, ds.motion(q, swap ? 1 - p : p).data() + off * F, sizeof(float) * frames * F);
     }
   }
   return w;
@@ -65,11 +66,13 @@ Windows cut_windows(const data::TwoPersonDataset& ds, int64_t frames, int64_t cr
   return stack_windows(ds, at, frames, at_crop);
 }
 
-// Whether a ComMDM was trained with each window's own canon frames (train commdm --canon-at-crop).
-bool trained_canon_at_crop(const nn::ComMdm& m) {
+// Whether a ComMDM was trained with this flag of train commdm's on (its run's record), e.g.
+// canon_at_crop (each window's own canon frames) or order_by_side.
+bool trained_with(const nn::ComMdm& m, const char* flag) {
   const nlohmann::json& e = m.config.extra;
-  return e.is_object() && e.contains("train_commdm") && e["train_commdm"].value("canon_at_crop", false);
+  return e.is_object() && e.contains("train_commdm") && e["train_commdm"].value(flag, false);
 }
+bool trained_canon_at_crop(const nn::ComMdm& m) { return trained_with(m, "canon_at_crop"); }
 
 // Joints (S, P, T, 22, 3) -> frames [from, T).
 Tensor frames_from(const Tensor& joints, int64_t from) { return narrow(joints, 2, from, joints.size(2) - from).clone(); }
@@ -137,14 +140,19 @@ std::vector<CanonRecoveryRow> canon_recovery(const nn::ComMdm& model, const data
                                              const std::map<std::string, std::vector<int64_t>>& seqs, int64_t frames,
                                              uint64_t seed) {
   std::vector<std::pair<int64_t, int64_t>> at;
-  std::vector<std::string> texts;
+  std::vector<std::string> texts, family;
+  std::map<std::string, double> scenes_of;
   for (const auto& [fam, qs] : seqs)
     for (int64_t q : qs)
-      if (!ds.captions(q).empty() && ds.sequence_length(q) >= frames) at.emplace_back(q, 0), texts.push_back(ds.captions(q)[0]);
+      if (!ds.captions(q).empty() && ds.sequence_length(q) >= frames) {
+        at.emplace_back(q, 0), texts.push_back(ds.captions(q)[0]), family.push_back(fam);
+        scenes_of[fam] += 1.0;
+      }
   if (at.empty()) return {};
   const int64_t S = static_cast<int64_t>(at.size()), K = nn::ComMdm::kCanon;
   const float gain = model.com_config.canon_gain;
-  Tensor z = stack_windows(ds, at, frames).z;  // (2S, 1+T, F): person 0's scenes, then person 1's
+  // (2S, 1+T, F): person 0's scenes, then person 1's, in the order the block was trained in
+  Tensor z = stack_windows(ds, at, frames, false, trained_with(model, "order_by_side")).z;
   nn::scale_canon(z, gain);
   const Tensor clean[2] = {narrow(z, 0, 0, S).clone(), narrow(z, 0, S, S).clone()};
   const infer::GaussianDiffusion diffusion(infer::training_diffusion(model));
@@ -172,7 +180,10 @@ std::vector<CanonRecoveryRow> canon_recovery(const nn::ComMdm& model, const data
         for (int64_t k = 0; k < K; ++k) {
           const int64_t i = s * x0.size(1) * x0.size(2) + k;
           const double truth = clean[p].data()[i];
-          row.block_err += std::abs(x0.data()[i] - truth) * scale / n;
+          const double err = std::abs(x0.data()[i] - truth) * scale;
+          row.block_err += err / n;
+          const std::string& fam = family[static_cast<size_t>(s)];
+          row.block_err_by_family[fam] += err / (2.0 * K * scenes_of[fam]);
           row.copy_err += std::abs(x_t[p].data()[i] / root - truth) * scale / n;
         }
     }
@@ -377,7 +388,8 @@ nlohmann::json ComMdmEvalResult::to_json() const {
                            {"root", p.mpjpe.root}, {"no_root", p.mpjpe.no_root}, {"wall_s", p.seconds}});
   j["families"] = families;
   for (const auto& c : canon_recovery)
-    j["canon_recovery"].push_back({{"t", c.t}, {"block_err", c.block_err}, {"copy_err", c.copy_err}});
+    j["canon_recovery"].push_back(
+        {{"t", c.t}, {"block_err", c.block_err}, {"copy_err", c.copy_err}, {"block_err_by_family", c.block_err_by_family}});
   for (const auto& t : text) {
     nlohmann::json fam = nlohmann::json::object();
     for (const auto& [name, f] : t.by_family)
@@ -425,6 +437,14 @@ std::string ComMdmEvalResult::table() const {
         std::snprintf(b, sizeof b, "  %-4lld  %.3f   %.4g\n", static_cast<long long>(c.t), c.block_err, c.copy_err);
         t += b;
       }
+      const CanonRecoveryRow& first = canon_recovery.front();
+      std::snprintf(b, sizeof b, "  by family at t = %lld:", static_cast<long long>(first.t));
+      t += b;
+      for (const auto& [fam, err] : first.block_err_by_family) {
+        std::snprintf(b, sizeof b, " %s %.3f", fam.c_str(), err);
+        t += b;
+      }
+      t += "\n";
     }
     t += "by family: start / mean distance m (error), facing; for each method in the order above\n";
     for (const auto& fam : families) {

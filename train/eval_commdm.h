@@ -92,6 +92,7 @@ struct InteractionRow {
 struct CanonRecoveryRow {
   int64_t t = 0;
   double block_err = 0, copy_err = 0;
+  std::map<std::string, double> block_err_by_family;  // the same mean over each family's scenes
 };
 
 struct ComMdmEvalResult {

@@ -219,11 +219,15 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   PM_CHECK(opt.max_train >= 0, "train commdm: --max-train must be >= 0, got ", opt.max_train);
   PM_CHECK(opt.canon_weight >= 0, "train commdm: --canon-weight must be >= 0, got ", opt.canon_weight);
   PM_CHECK(opt.pair_joint_weight >= 0, "train commdm: --pair-joint-weight must be >= 0, got ", opt.pair_joint_weight);
+  PM_CHECK(opt.mode == "text" || !opt.order_by_side, "train commdm: --order-by-side needs text mode (prefix completion "
+           "reads the persons in its file's order)");
   PM_CHECK(opt.pair_root_weight >= 0, "train commdm: --pair-root-weight must be >= 0, got ", opt.pair_root_weight);
   data::TwoPersonOptions dopt;
   dopt.mode = opt.mode == "text" ? data::TwoPersonMode::text : data::TwoPersonMode::prefix;
   dopt.max_sequences = opt.max_train;
   dopt.canon_at_crop = opt.canon_at_crop;
+  dopt.order_by_side = opt.order_by_side;
+  dopt.mirrored = !opt.no_mirrors;
   PM_CHECK(opt.mode == "text" || (opt.prefix >= 0 && opt.prefix < dopt.prefix_frames), "train commdm: the prefix must be in [0, ",
            dopt.prefix_frames, "), got ", opt.prefix);
   std::unique_ptr<nn::ComMdm> model;
@@ -237,6 +241,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   if (opt.pair_joint_weight > 0) settings["pair_joint_weight"] = opt.pair_joint_weight;  // absent: 0
   if (opt.pair_root_weight > 0) settings["pair_root_weight"] = opt.pair_root_weight;     // absent: 0
   if (opt.canon_at_crop) settings["canon_at_crop"] = true;                 // absent: the sequence's frames
+  if (opt.order_by_side) settings["order_by_side"] = true;                 // absent: the files' order
+  if (opt.no_mirrors) settings["no_mirrors"] = true;                       // absent: the mirrors too
   if (opt.zero_canon_head) settings["zero_canon_head"] = true;             // absent: PyTorch's initialisation
   if (!opt.init_block.empty()) settings["init_block"] = opt.init_block;    // absent: a fresh block
   const Precision prior_precision = parse_precision(opt.prior_precision);
@@ -265,6 +271,10 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("pair_root_weight")) stored["pair_root_weight"] = 0.0;
     now["canon_at_crop"] = opt.canon_at_crop;
     if (!stored.contains("canon_at_crop")) stored["canon_at_crop"] = false;
+    now["order_by_side"] = opt.order_by_side;
+    if (!stored.contains("order_by_side")) stored["order_by_side"] = false;
+    now["no_mirrors"] = opt.no_mirrors;
+    if (!stored.contains("no_mirrors")) stored["no_mirrors"] = false;
     now["zero_canon_head"] = opt.zero_canon_head;
     if (!stored.contains("zero_canon_head")) stored["zero_canon_head"] = false;
     now["init_block"] = opt.init_block;  // as given: repeat it with --resume, or leave it out if the run did

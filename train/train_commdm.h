@@ -51,6 +51,15 @@ struct ComMdmTrainOptions {
   // so the canon the block reads and predicts agrees with the motions it sees. Stored in the run's
   // record.
   bool canon_at_crop = false;
+  // Ours (false, the original's): data::TwoPersonOptions::order_by_side, each window's persons
+  // ordered so that person 1 stands to person 0's +x side where the order decides it (a pair side
+  // by side). Stored in the run's record.
+  bool order_by_side = false;
+  // Ours (false, the original's, which trains on the mirrored files too): leave the mirrored
+  // sequences (<seq>_p0_M, ...) out. A mirror swaps the hands and the side a pair passes or stands
+  // on, so with the mirrors a handshake's placement is one of two, whose mean no handshake has.
+  // Stored in the run's record.
+  bool no_mirrors = false;
   // Ours (false: PyTorch's default initialisation, the original's): a fresh run starts canon_out at
   // zero (the canon prediction starts at 0, the pair's centre, instead of default-initialised
   // weights' outputs of about ±0.6 in the diffusion's space, six times the corpus's canon numbers)

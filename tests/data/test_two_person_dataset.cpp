@@ -375,15 +375,20 @@ double placement_error(const std::array<Tensor, 2>& whole, const std::array<Tens
   return worst;
 }
 
+// The procedural corpus with one pair of each family and the mirrors (16 sequences), all in train.
+TwoPersonDataset one_pair_per_family(const TempDir& dir) {
+  synth_pairs(dir, 3, 8, 0, 0);
+  TwoPersonOptions o;
+  o.replicas = 1;
+  return TwoPersonDataset(dir.path.string(), {"train"}, o);
+}
+
 // canon_frames_at on the procedural corpus (every interaction family, mirrors too): a window that
 // starts at frame k, decoded and placed with the window's canon frames, is the whole placed
 // sequence from k; with the sequence's own frames (the original's) it is not where anyone has moved.
 TEST(Canon, WindowFramesPlaceThePairAsTheWholeSequence) {
   TempDir dir;
-  synth_pairs(dir, 3, 8, 0, 0);  // one pair of each family
-  TwoPersonOptions o;
-  o.replicas = 1;
-  const TwoPersonDataset ds(dir.path.string(), {"train"}, o);
+  const TwoPersonDataset ds = one_pair_per_family(dir);
   ASSERT_EQ(ds.num_sequences(), 16);
   double worst_window = 0, worst_original = 0;
   for (int64_t q = 0; q < ds.num_sequences(); ++q) {
@@ -440,6 +445,83 @@ TEST(TwoPersonDataset, CanonAtCropGivesEachItemItsWindowsFrames) {
       moved += offset > 0;
     }
     EXPECT_GT(moved, ds.size() / 2);
+  }
+}
+
+// swap_canon_frames on the procedural corpus (every family, mirrors too): the pair in the other
+// order, placed with the swapped frames, is the pair moved rigidly (every joint distance between the
+// persons kept); swapping twice gives the frames back; a pair facing the same way changes side,
+// a pair facing each other does not.
+TEST(Canon, SwappedFramesPlaceThePairInTheOtherOrder) {
+  TempDir dir;
+  const TwoPersonDataset ds = one_pair_per_family(dir);
+  ASSERT_EQ(ds.num_sequences(), 16);
+  double worst = 0;
+  int same_facing = 0, facing = 0;
+  for (int64_t q = 0; q < ds.num_sequences(); ++q) {
+    const Tensor &c0 = ds.canon_frame(q, 0), &c1 = ds.canon_frame(q, 1);
+    const std::array<Tensor, 2> sw = swap_canon_frames(c0, c1);
+    std::array<Tensor, 2> orig = placed_pair(ds, q, 0, {c0, c1}), other;
+    for (int p = 0; p < 2; ++p) {
+      const Tensor& m = ds.motion(q, 1 - p);
+      other[static_cast<size_t>(p)] = recover_from_ric(denormalize(m, ds.mean(), ds.std_dev()));
+    }
+    other[1] = place_person1(other[1], sw[0], sw[1]);
+    std::swap(other[0], other[1]);  // back to (person 0, person 1) for the distances
+    worst = std::max(worst, placement_error(orig, other, 0));
+    const std::array<Tensor, 2> back = swap_canon_frames(sw[0], sw[1]);
+    for (int p = 0; p < 2; ++p)
+      for (int64_t f = 0; f < F; ++f)
+        ASSERT_NEAR(back[static_cast<size_t>(p)].data()[f], (p == 0 ? c0 : c1).data()[f], 1e-7f) << q << " " << f;
+    const CanonPose a = decode_canon(c0), b = decode_canon(c1);
+    const double cos_yaw = a.rotation[0] * b.rotation[0] + a.rotation[2] * b.rotation[2];  // heading rows' dot
+    const double side = side_offset(c0, c1), side_swapped = side_offset(sw[0], sw[1]);
+    if (cos_yaw > 0.999) {
+      ++same_facing;
+      EXPECT_NEAR(side_swapped, -side, 1e-5) << q;
+    } else if (cos_yaw < -0.999) {
+      ++facing;
+      EXPECT_NEAR(side_swapped, side, 1e-5) << q;
+    }
+  }
+  EXPECT_LT(worst, 1e-5) << worst;  // float32 joints a few metres out, as above
+  EXPECT_GT(same_facing, 0);
+  EXPECT_GT(facing, 0);
+  expect_error([&] { swap_canon_frames(Tensor::zeros(Shape{3}), ds.canon_frame(0, 1)); }, {"swap_canon_frames", "at least 4"});
+}
+
+// With order_by_side no item's persons could be swapped to put person 1 further to person 0's +x
+// side by more than the margin; the side-by-side pairs (one way round in the files, the other in
+// the mirrors) are swapped in some items, and an item's frames are its persons' in the new order.
+TEST(TwoPersonDataset, OrderBySideOrdersThePairsThatChangeSide) {
+  TempDir dir;
+  synth_pairs(dir, 4, 8, 0, 0);
+  for (TwoPersonMode mode : {TwoPersonMode::prefix, TwoPersonMode::text}) {
+    TwoPersonOptions o;
+    o.mode = mode, o.replicas = 4, o.order_by_side = true;
+    const TwoPersonDataset ds(dir.path.string(), {"train"}, o);
+    TwoPersonOptions plain_opt = o;
+    plain_opt.order_by_side = false;
+    const TwoPersonDataset plain(dir.path.string(), {"train"}, plain_opt);
+    Generator rng(5), plain_rng(5);
+    int swapped = 0;
+    for (int64_t i = 0; i < ds.size(); ++i) {
+      const TwoPersonDataset::Item it = ds.get(i, rng), was = plain.get(i, plain_rng);  // the same draws
+      const Tensor* c[2] = {it.person_id == 0 ? &it.motion : &it.other_motion,
+                            it.person_id == 0 ? &it.other_motion : &it.motion};
+      const Tensor c0 = c[0]->narrow(0, 0, 1).reshape(Shape{F}), c1 = c[1]->narrow(0, 0, 1).reshape(Shape{F});
+      const std::array<Tensor, 2> sw = swap_canon_frames(c0, c1);
+      EXPECT_LE(side_offset(sw[0], sw[1]), side_offset(c0, c1) + kSideMargin) << i;
+      ASSERT_EQ(it.person_id, was.person_id);
+      const bool same = std::equal(it.motion.data() + F, it.motion.data() + it.motion.numel(), was.motion.data() + F);
+      if (!same) {  // swapped: the current person's frames are the other person's of the plain item
+        ++swapped;
+        ASSERT_TRUE(std::equal(it.motion.data() + F, it.motion.data() + it.motion.numel(), was.other_motion.data() + F));
+        ASSERT_TRUE(std::equal(it.other_motion.data() + F, it.other_motion.data() + it.other_motion.numel(), was.motion.data() + F));
+      }
+    }
+    EXPECT_GT(swapped, 0);
+    EXPECT_LT(swapped, ds.size() / 2);  // only the pairs side by side (and passing, where it decides)
   }
 }
 

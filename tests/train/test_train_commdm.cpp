@@ -363,6 +363,43 @@ TEST_F(TrainComMdm, CanonAtCropIsStoredChangesTheTargetAndMustMatchToResume) {
   EXPECT_EQ(train::train_commdm(other).step, 2);
 }
 
+// --order-by-side and --no-mirrors choose the windows the block trains on: on a corpus with a pair
+// side by side (8 pairs, one of each family), four steps with either give other weights than
+// without; each is stored only when on and must match to resume.
+TEST_F(TrainComMdm, OrderBySideAndNoMirrorsAreStoredChangeTheDataAndMustMatchToResume) {
+  data::synth::SynthOptions s;
+  s.seed = 3, s.two_person = true, s.out = path("families");
+  s.train_pairs = 8, s.val_pairs = 1, s.test_pairs = 0;
+  data::synth::synthesize_corpus(s);
+  auto run = [&](const std::string& name, bool order, bool no_mirrors) {
+    train::ComMdmTrainOptions o = options(name, 4);
+    o.data = path("families"), o.mode = "text", o.order_by_side = order, o.no_mirrors = no_mirrors;
+    train::train_commdm(o);
+    return o;
+  };
+  const train::ComMdmTrainOptions plain = run("plain.h5", false, false), order = run("order.h5", true, false),
+                                  nomirror = run("nomirror.h5", false, true);
+  const auto w0 = tensors(nn::load_checkpoint(plain.out).state_dict);
+  EXPECT_NE(w0, tensors(nn::load_checkpoint(order.out).state_dict));
+  EXPECT_NE(w0, tensors(nn::load_checkpoint(nomirror.out).state_dict));
+  const nlohmann::json rec = nn::load_checkpoint(plain.out).config.at("train_commdm");
+  EXPECT_FALSE(rec.contains("order_by_side"));
+  EXPECT_FALSE(rec.contains("no_mirrors"));
+  EXPECT_EQ(nn::load_checkpoint(order.out).config.at("train_commdm").at("order_by_side"), true);
+  EXPECT_EQ(nn::load_checkpoint(nomirror.out).config.at("train_commdm").at("no_mirrors"), true);
+  train::ComMdmTrainOptions other = order;
+  other.steps = 6, other.resume = true, other.order_by_side = false;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--order-by-side: the run used true, this run asks for false"});
+  other.order_by_side = true;
+  EXPECT_EQ(train::train_commdm(other).step, 6);
+  other = nomirror;
+  other.steps = 6, other.resume = true, other.no_mirrors = false;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--no-mirrors: the run used true, this run asks for false"});
+  other = options("prefix.h5", 1);
+  other.mode = "prefix", other.order_by_side = true;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--order-by-side needs text mode"});
+}
+
 // --zero-canon-head: canon_out starts at zero, so after one AdamW step (at most lr per weight) it is
 // within lr of zero, where PyTorch's initialisation leaves it at up to 1/√D; the bag of words
 // starts at an embedding's scale. Stored, and must match to resume.
