@@ -113,8 +113,9 @@ struct TwoPersonOptions {
   // Ours (false: the original): each item's canon frames describe the persons at the window's
   // first frame (canon_frames_at), not at the sequence's.
   bool canon_at_crop = false;
-  // Ours (false: the original): swap an item's persons where that moves person 1 to person 0's +x
-  // side (side_offset) by more than kSideMargin, so that a pair walking side by side, which the
+  // Ours (false: the original): swap an item's persons where that moves person 1 further to person
+  // 0's +x side (side_offset grows by more than kSideMargin: for a pair facing the same way, where
+  // person 1 stands more than kSideMargin / 2 to the -x side), so that a pair side by side, which the
   // corpus (and its mirrors) puts either way round, comes in one order. Pairs whose side does not
   // change with the order (facing each other, or in line) keep the files' order.
   bool order_by_side = false;

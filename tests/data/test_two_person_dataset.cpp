@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <numbers>
 #include <set>
 #include <string>
 #include <vector>
@@ -490,6 +491,31 @@ TEST(Canon, SwappedFramesPlaceThePairInTheOtherOrder) {
   expect_error([&] { swap_canon_frames(Tensor::zeros(Shape{3}), ds.canon_frame(0, 1)); }, {"swap_canon_frames", "at least 4"});
 }
 
+// The corpus's pairs face the same way or each other (M = Mᵀ), so the same check at generic angles
+// (37° and 110° of yaw, where M ≠ Mᵀ) on random joints: a swap that did not trade the rotations or
+// used −M·d for −Mᵀ·d would move the persons apart here.
+TEST(Canon, SwappedFramesPlaceThePairAtAnyRelativeYaw) {
+  Generator g(8);
+  auto joints = [&] {
+    Tensor j = Tensor::empty(Shape{3, kJoints, 3});
+    g.normal(j.data(), j.numel());
+    return j;
+  };
+  const Tensor p0 = joints(), p1 = joints();
+  auto frame = [](double yaw_deg, float x, float z) {
+    const double a = yaw_deg * std::numbers::pi / 180.0;
+    return encode_canon(Tensor::from_vector(Shape{9}, {static_cast<float>(std::cos(a)), 0, static_cast<float>(std::sin(a)), 0, 1, 0, x, 0, z}));
+  };
+  const Tensor c0 = frame(37, 0.4f, -1.2f), c1 = frame(110, -0.7f, 0.9f);
+  const std::array<Tensor, 2> sw = swap_canon_frames(c0, c1);
+  const std::array<Tensor, 2> orig = {p0, place_person1(p1, c0, c1)};
+  const std::array<Tensor, 2> other = {place_person1(p0, sw[0], sw[1]), p1};  // (person 0, person 1) again
+  EXPECT_LT(placement_error(orig, other, 0), 1e-5);
+  // Not a rigid motion of the pair: the persons exchanged without re-expressing the frames.
+  const std::array<Tensor, 2> naive = {place_person1(p0, c1, c0), p1};
+  EXPECT_GT(placement_error(orig, naive, 0), 0.1);
+}
+
 // With order_by_side no item's persons could be swapped to put person 1 further to person 0's +x
 // side by more than the margin; the side-by-side pairs (one way round in the files, the other in
 // the mirrors) are swapped in some items, and an item's frames are its persons' in the new order.
@@ -516,6 +542,13 @@ TEST(TwoPersonDataset, OrderBySideOrdersThePairsThatChangeSide) {
       const bool same = std::equal(it.motion.data() + F, it.motion.data() + it.motion.numel(), was.motion.data() + F);
       if (!same) {  // swapped: the current person's frames are the other person's of the plain item
         ++swapped;
+        // and the canon frames are the plain item's (in person order) swapped
+        const Tensor* plain_c[2] = {was.person_id == 0 ? &was.motion : &was.other_motion,
+                                    was.person_id == 0 ? &was.other_motion : &was.motion};
+        const std::array<Tensor, 2> want = swap_canon_frames(plain_c[0]->narrow(0, 0, 1).reshape(Shape{F}),
+                                                             plain_c[1]->narrow(0, 0, 1).reshape(Shape{F}));
+        ASSERT_TRUE(std::equal(c0.data(), c0.data() + F, want[0].data()));
+        ASSERT_TRUE(std::equal(c1.data(), c1.data() + F, want[1].data()));
         ASSERT_TRUE(std::equal(it.motion.data() + F, it.motion.data() + it.motion.numel(), was.other_motion.data() + F));
         ASSERT_TRUE(std::equal(it.other_motion.data() + F, it.other_motion.data() + it.other_motion.numel(), was.motion.data() + F));
       }

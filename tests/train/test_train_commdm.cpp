@@ -395,6 +395,8 @@ TEST_F(TrainComMdm, OrderBySideAndNoMirrorsAreStoredChangeTheDataAndMustMatchToR
   other = nomirror;
   other.steps = 6, other.resume = true, other.no_mirrors = false;
   testing::expect_error([&] { train::train_commdm(other); }, {"--no-mirrors: the run used true, this run asks for false"});
+  other.no_mirrors = true;
+  EXPECT_EQ(train::train_commdm(other).step, 6);
   other = options("prefix.h5", 1);
   other.mode = "prefix", other.order_by_side = true;
   testing::expect_error([&] { train::train_commdm(other); }, {"--order-by-side needs text mode"});
