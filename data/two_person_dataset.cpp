@@ -93,21 +93,40 @@ Tensor place_person1(const Tensor& p1_joints, const Tensor& canon0, const Tensor
   return out;
 }
 
+namespace {
+
+// A pair's two canon frames, checked (`who` names the caller) and decoded in double.
+struct PairPose {
+  Mat3 R0, R1;
+  Vec3 t0, t1;
+};
+PairPose decode_pair(const char* who, const Tensor& canon0, const Tensor& canon1) {
+  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues, who,
+           ": expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(), " and ",
+           canon1.shape());
+  const CanonPose c[2] = {decode_canon(canon0), decode_canon(canon1)};
+  PairPose out;
+  Mat3* R[2] = {&out.R0, &out.R1};
+  Vec3* t[2] = {&out.t0, &out.t1};
+  for (int p = 0; p < 2; ++p) {
+    for (size_t i = 0; i < 9; ++i) (*R[p])[i] = c[p].rotation[i];
+    *t[p] = {c[p].translation[0], c[p].translation[1], c[p].translation[2]};
+  }
+  return out;
+}
+
+// Writes the ground translation t (metres) into a canon frame's c2, c3.
+void set_canon_translation(Tensor& frame, const Vec3& t) {
+  float* f = frame.data();
+  f[2] = static_cast<float>(t[0] / kCanonScale), f[3] = static_cast<float>(t[2] / kCanonScale);
+}
+
+}  // namespace
+
 std::array<Tensor, 2> canon_frames_at(const Tensor& canon0, const Tensor& canon1, const RootPose& root0,
                                       const RootPose& root1) {
-  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues,
-           "canon_frames_at: expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(),
-           " and ", canon1.shape());
-  const CanonPose c0 = decode_canon(canon0), c1 = decode_canon(canon1);
-  auto mat = [](const std::array<float, 9>& r) {
-    Mat3 m;
-    for (int i = 0; i < 9; ++i) m[static_cast<size_t>(i)] = r[static_cast<size_t>(i)];
-    return m;
-  };
+  const auto [R0, R1, t0, t1] = decode_pair("canon_frames_at", canon0, canon1);
   auto ground = [](const RootPose& r) { return Vec3{r.position[0], 0.0, r.position[2]}; };
-  const Mat3 R0 = mat(c0.rotation), R1 = mat(c1.rotation);
-  const Vec3 t0 = {c0.translation[0], c0.translation[1], c0.translation[2]};
-  const Vec3 t1 = {c1.translation[0], c1.translation[1], c1.translation[2]};
   // A window's decoded person p is its whole motion's frames from k moved by A_p⁻¹ (A_p: the
   // frame-k heading, qinv(r_p[k]) as recover_from_ric applies it, and position x_p).
   const Mat3 A0 = quat_to_matrix(qinv(root0.rotation)), A1 = quat_to_matrix(qinv(root1.rotation));
@@ -117,40 +136,25 @@ std::array<Tensor, 2> canon_frames_at(const Tensor& canon0, const Tensor& canon1
   const Mat3 R1n = matmul(transpose(M2), R0);  // so that R0 · R1nᵀ = M2
   const Vec3 centre = 0.5 * (t0 + t1);
   const Vec3 t0n = centre - 0.5 * d2, t1n = centre + 0.5 * d2;
-  std::array<Tensor, 2> out = {canon0.clone(), canon1.clone()};
-  float* f0 = out[0].data();  // person 0 keeps its rotation numbers
-  f0[2] = static_cast<float>(t0n[0] / kCanonScale), f0[3] = static_cast<float>(t0n[2] / kCanonScale);
+  std::array<Tensor, 2> out = {canon0.clone(), canon1.clone()};  // person 0 keeps its rotation numbers
   float* f1 = out[1].data();
   f1[0] = static_cast<float>(R1n[0] / kCanonScale), f1[1] = static_cast<float>(R1n[2] / kCanonScale);
-  f1[2] = static_cast<float>(t1n[0] / kCanonScale), f1[3] = static_cast<float>(t1n[2] / kCanonScale);
+  set_canon_translation(out[0], t0n), set_canon_translation(out[1], t1n);
   return out;
 }
 
 std::array<Tensor, 2> swap_canon_frames(const Tensor& canon0, const Tensor& canon1) {
-  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues,
-           "swap_canon_frames: expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(),
-           " and ", canon1.shape());
-  const CanonPose c0 = decode_canon(canon0), c1 = decode_canon(canon1);
-  Mat3 R0, R1;
-  for (size_t i = 0; i < 9; ++i) R0[i] = c0.rotation[i], R1[i] = c1.rotation[i];
-  const Vec3 t0 = {c0.translation[0], c0.translation[1], c0.translation[2]};
-  const Vec3 t1 = {c1.translation[0], c1.translation[1], c1.translation[2]};
+  const auto [R0, R1, t0, t1] = decode_pair("swap_canon_frames", canon0, canon1);
   const Mat3 Mt = transpose(matmul(R0, transpose(R1)));
   const Vec3 d2 = -1.0 * matvec(Mt, t1 - t0), centre = 0.5 * (t0 + t1);
-  const Vec3 t0n = centre - 0.5 * d2, t1n = centre + 0.5 * d2;
   std::array<Tensor, 2> out = {canon1.clone(), canon0.clone()};  // the rotation numbers trade places
-  float* f0 = out[0].data();
-  f0[2] = static_cast<float>(t0n[0] / kCanonScale), f0[3] = static_cast<float>(t0n[2] / kCanonScale);
-  float* f1 = out[1].data();
-  f1[2] = static_cast<float>(t1n[0] / kCanonScale), f1[3] = static_cast<float>(t1n[2] / kCanonScale);
+  set_canon_translation(out[0], centre - 0.5 * d2), set_canon_translation(out[1], centre + 0.5 * d2);
   return out;
 }
 
 double side_offset(const Tensor& canon0, const Tensor& canon1) {
-  PM_CHECK(canon0.numel() >= kCanonValues && canon1.numel() >= kCanonValues,
-           "side_offset: expected canon frames of at least ", kCanonValues, " values, got shapes ", canon0.shape(),
-           " and ", canon1.shape());
-  return static_cast<double>(decode_canon(canon1).translation[0]) - decode_canon(canon0).translation[0];
+  const PairPose pose = decode_pair("side_offset", canon0, canon1);
+  return pose.t1[0] - pose.t0[0];
 }
 
 bool order_by_side(std::array<Tensor, 2>& canon) {
