@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -47,11 +48,18 @@ void add_two_person(CLI::App& app) {
                                          "from `priormdm dataset pairs` or an earlier two-person run)")
       ->excludes(text)
       ->check(CLI::ExistingFile);
-  cmd->add_option("--persons", o->m.persons, "Persons per scene (text mode; the block was trained on pairs, more "
-                                             "read the mean of the others)")
-      ->capture_default_str()
-      ->excludes(prefix_opt)
-      ->check(CLI::Range(int64_t{2}, int64_t{16}));
+  auto* persons = cmd->add_option("--persons", o->m.persons, "Persons per scene (text mode; the block was trained on "
+                                                             "pairs: see --group for more)")
+                      ->capture_default_str()
+                      ->excludes(prefix_opt)
+                      ->check(CLI::Range(int64_t{2}, int64_t{16}));
+  cmd->add_option("--group", o->m.group, "How more than 2 persons meet: chain (person k paired with person k-1, "
+                                         "each pair as the block was trained) or mean (each reads the mean of "
+                                         "the others)")
+      ->transform(CLI::CheckedTransformer(std::map<std::string, infer::Group>{{"chain", infer::Group::chain},
+                                                                               {"mean", infer::Group::mean}}))
+      ->default_str("chain")
+      ->needs(persons);
   auto* sec = cmd->add_option("--seconds", o->seconds, "Length in seconds (20 fps; default 6 for text, 4 for prefix)")
                   ->check(CLI::PositiveNumber);
   cmd->add_option("--frames", o->frames, "Length in frames")->excludes(sec)->check(CLI::PositiveNumber);

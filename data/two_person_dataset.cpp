@@ -157,6 +157,29 @@ double side_offset(const Tensor& canon0, const Tensor& canon1) {
   return pose.t1[0] - pose.t0[0];
 }
 
+std::vector<Tensor> chain_canons(const std::vector<std::array<Tensor, 2>>& links) {
+  // Person k in person 0's axes: x -> C_k·x + d_k, with C_k = C_{k−1}·M_k and d_k = C_{k−1}·b_k + d_{k−1}
+  // for link k's M_k = R0·R1ᵀ and b_k = t1 − t0. The star frames: person 0 the identity, person k
+  // a rotation R with Rᵀ = C_k (its first row is C_k's first column; C_k turns about y only, as every
+  // decoded canon rotation does) and the translation d_k.
+  std::vector<Tensor> out;
+  Tensor identity = Tensor::zeros(Shape{kCanonValues});
+  identity.data()[0] = 1.0f / kCanonScale;
+  out.push_back(identity);
+  Mat3 C = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  Vec3 d = {0, 0, 0};
+  for (const auto& link : links) {
+    const auto [R0, R1, t0, t1] = decode_pair("chain_canons", link[0], link[1]);
+    d = matvec(C, t1 - t0) + d;
+    C = matmul(C, matmul(R0, transpose(R1)));
+    Tensor frame = Tensor::zeros(Shape{kCanonValues});
+    frame.data()[0] = static_cast<float>(C[0] / kCanonScale), frame.data()[1] = static_cast<float>(C[6] / kCanonScale);
+    set_canon_translation(frame, d);
+    out.push_back(frame);
+  }
+  return out;
+}
+
 bool order_by_side(std::array<Tensor, 2>& canon) {
   std::array<Tensor, 2> swapped = swap_canon_frames(canon[0], canon[1]);
   if (side_offset(swapped[0], swapped[1]) <= side_offset(canon[0], canon[1]) + kSideMargin) return false;

@@ -86,6 +86,15 @@ std::array<Tensor, 2> swap_canon_frames(const Tensor& canon0, const Tensor& cano
 // facing the same way, swapping them negates it; facing each other, it does not change.
 double side_offset(const Tensor& canon0, const Tensor& canon1);
 
+// A chain of pairs (ours, for groups of P > 2): link k = 1..L places person k relative to person
+// k − 1 through the link's own two canon frames (links[k − 1][0] for person k − 1, [1] for person
+// k). Returns L + 1 canon frames (kCanonValues values each) for the star placement that
+// place_person1 and persons_to_motion_file do: person 0 the identity pose at the origin, person k
+// the links composed, so place_person1(x, out[0], out[k]) = place_1(place_2(… place_k(x))) with
+// place_j = place_person1(·, links[j − 1][0], links[j − 1][1]) (tested). One link gives a frame
+// pair that places person 1 exactly as the link does.
+std::vector<Tensor> chain_canons(const std::vector<std::array<Tensor, 2>>& links);
+
 // TwoPersonOptions::order_by_side for one pair's frames: swaps them (swap_canon_frames) where that
 // moves person 1 to person 0's +x side by more than kSideMargin, and says whether it did (the
 // caller then swaps the persons' motions too).

@@ -2,6 +2,7 @@
 #include "infer/two_person.h"
 
 #include <algorithm>
+#include <array>
 #include <cstring>
 
 #include "data/motion_repr.h"
@@ -75,16 +76,21 @@ CoupledDenoiser::CoupledDenoiser(const nn::ComMdm& model, int64_t persons, Tenso
            persons_ * S, ", ", kCanon, "], got ", canon_.shape());
 }
 
+int64_t group_rows(Group group, int64_t persons, int64_t S) {
+  return (group == Group::chain && persons > 2 ? 2 * persons - 2 : persons) * S;
+}
+
 Tensor CoupledDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>& t) {
   const int64_t S = text_.size(0), P = persons_, F = model_.config.input_feats();
-  PM_CHECK(x_t.ndim() == 3 && x_t.size(0) == P * S && x_t.size(1) >= 2 && x_t.size(2) == F,
-           "CoupledDenoiser: expected x_t of shape (", P * S, ", 1+T, ", F, "), got ", x_t.shape());
-  PM_CHECK(static_cast<int64_t>(t.size()) == P * S, "CoupledDenoiser: expected ", P * S, " timesteps, got ", t.size());
-  for (int64_t p = 1; p < P; ++p)
-    for (int64_t s = 0; s < S; ++s)
-      PM_CHECK(t[p * S + s] == t[s], "CoupledDenoiser: the persons of sample ", s, " are at different steps (", t[s],
-               " and ", t[p * S + s], ")");
+  const int64_t rows = group_rows(block_ ? group_ : Group::mean, P, S);
+  PM_CHECK(x_t.ndim() == 3 && x_t.size(0) == rows && x_t.size(1) >= 2 && x_t.size(2) == F,
+           "CoupledDenoiser: expected x_t of shape (", rows, ", 1+T, ", F, "), got ", x_t.shape());
+  PM_CHECK(static_cast<int64_t>(t.size()) == rows, "CoupledDenoiser: expected ", rows, " timesteps, got ", t.size());
+  for (int64_t r = S; r < rows; ++r)
+    PM_CHECK(t[r] == t[r % S], "CoupledDenoiser: the persons of sample ", r % S, " are at different steps (", t[r % S],
+             " and ", t[r], ")");
   const int64_t T = x_t.size(1) - 1;
+  if (block_ && rows != P * S) return predict_chain(x_t, t);
   if (block_) {
     std::vector<Tensor> xs;
     for (int64_t p = 0; p < P; ++p) xs.push_back(person_rows(x_t, p, S));
@@ -96,6 +102,58 @@ Tensor CoupledDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>
   const Tensor frames = model_.forward(narrow(x_t, 1, 1, T), IndexTensor(Shape{P * S}, t), text, repeat_rows(uncond_, P));
   const Tensor canon_frame = reshape(pad(canon_, {0, F - kCanon}), {P * S, 1, F});
   return concat({canon_frame, frames}, 1);
+}
+
+Tensor CoupledDenoiser::predict_chain(const Tensor& x_t, const std::vector<int64_t>& t) {
+  const int64_t S = text_.size(0), P = persons_, L = P - 1, T = x_t.size(1) - 1;
+  // Link k's first person: person k−1's frames, with its own canon row for that link when k > 1.
+  std::vector<Tensor> first, second;
+  for (int64_t k = 1; k <= L; ++k) {
+    const Tensor prev = person_rows(x_t, k - 1, S);
+    first.push_back(k == 1 ? prev : concat({narrow(person_rows(x_t, P + k - 2, S), 1, 0, 1), narrow(prev, 1, 1, T)}, 1));
+    second.push_back(person_rows(x_t, k, S));
+  }
+  const IndexTensor tt(Shape{L * S}, repeat_rows(std::vector<int64_t>(t.begin(), t.begin() + S), L));
+  const Tensor text = concat(std::vector<Tensor>(static_cast<size_t>(L), text_), 0);
+  const Tensor words = words_.defined() ? concat(std::vector<Tensor>(static_cast<size_t>(L), words_), 0) : Tensor();
+  const std::vector<Tensor> out =
+      model_.forward_persons({concat(first, 0), concat(second, 0)}, tt, text, repeat_rows(uncond_, L), {}, {}, words);
+  auto link = [&](int side, int64_t k) { return person_rows(out[static_cast<size_t>(side)], k - 1, S); };
+  auto with_canon_of = [&](const Tensor& canon_from, const Tensor& motion) {
+    return concat({narrow(canon_from, 1, 0, 1), narrow(motion, 1, 1, T)}, 1);
+  };
+  std::vector<Tensor> persons(static_cast<size_t>(2 * P - 2));
+  persons[0] = link(0, 1);
+  persons[static_cast<size_t>(L)] = link(1, L);
+  for (int64_t k = 1; k < L; ++k) {
+    const Tensor motion = mul(add(link(1, k), link(0, k + 1)), 0.5f);
+    persons[static_cast<size_t>(k)] = with_canon_of(link(1, k), motion);
+    persons[static_cast<size_t>(P + k - 1)] = with_canon_of(link(0, k + 1), motion);
+  }
+  return concat(persons, 0);
+}
+
+Tensor chain_to_star(const nn::Mdm& model, const Tensor& z, int64_t P) {
+  PM_CHECK(P > 2 && z.ndim() == 3 && z.size(0) % (2 * P - 2) == 0 && z.size(1) >= 2 && z.size(2) >= kCanon,
+           "chain_to_star: expected a chain of P > 2 persons as (", 2 * P - 2, "·S, 1+T, F) with P = ", P, ", got ",
+           z.shape());
+  const int64_t S = z.size(0) / (2 * P - 2), W = z.size(1) * z.size(2);
+  const float gain = canon_gain(model);
+  Tensor star = narrow(z, 0, 0, P * S).clone();
+  auto canon_of = [&](int64_t row) {
+    Tensor c = Tensor::empty(Shape{kCanon});
+    for (int64_t i = 0; i < kCanon; ++i) c.data()[i] = z.data()[row * W + i] / gain;
+    return c;
+  };
+  for (int64_t s = 0; s < S; ++s) {
+    std::vector<std::array<Tensor, 2>> links;
+    for (int64_t k = 1; k < P; ++k) links.push_back({canon_of(k == 1 ? s : (P + k - 2) * S + s), canon_of(k * S + s)});
+    const std::vector<Tensor> placed = data::chain_canons(links);
+    for (int64_t p = 0; p < P; ++p)
+      for (int64_t i = 0; i < kCanon; ++i)
+        star.data()[(p * S + s) * W + i] = placed[static_cast<size_t>(p)].data()[i] * gain;
+  }
+  return star;
 }
 
 data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<std::string>& texts,
@@ -124,8 +182,11 @@ data::MotionFile multi_person_text(const nn::ComMdm& model, const std::vector<st
   for (int64_t i = 0; i < canon.numel(); ++i) canon.data()[i] *= gain;
   CoupledDenoiser denoiser(model, P, text, {}, opt.block, canon);
   denoiser.set_words(model.bag_of_words(rows));
-  const Tensor z = run(model, denoiser, Shape{P * S, 1 + opt.frames, F}, opt, nullptr);
-  return persons_to_motion_file(model, z, P, rows);
+  const Group group = opt.block ? opt.group : Group::mean;
+  denoiser.set_group(group);
+  const Tensor z = run(model, denoiser, Shape{group_rows(group, P, S), 1 + opt.frames, F}, opt, nullptr);
+  if (z.size(0) == P * S) return persons_to_motion_file(model, z, P, rows);
+  return persons_to_motion_file(model, chain_to_star(model, z, P), P, rows);
 }
 
 int64_t trained_prefix(const nn::Mdm& model) {

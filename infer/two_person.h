@@ -21,6 +21,24 @@
 
 namespace pm::infer {
 
+// How P > 2 persons read each other through a block trained on pairs (ours; with P = 2 both are
+// the pair, the original exactly).
+//  - mean: every person reads the mean of the others' activations and canon (ComMdm's in_both
+//    with P inputs); every person other than 0 has role 1, so with the shipped block persons 1 and
+//    2 take one placement.
+//  - chain: a chain of pairs. Link k = 1..P−1 runs the block on the pair (person k−1 in role 0,
+//    person k in role 1) as it was trained. Person 0's x̂0 is link 1's first person's, person P−1's
+//    link P−1's second person's; a middle person k takes the mean of its two links' motion
+//    predictions. Each link has its own two canon frames, so a middle person carries two: rows
+//    [0, P·S) are the persons with their canon in the link where they are second (person 0: first
+//    in link 1), and rows [P·S, (2P−2)·S) hold, for k = 1..P−2, person k's canon as the first of link
+//    k+1 (their motion frames follow person k's and are not read). The scene is placed link by
+//    link (data::chain_canons).
+enum class Group { mean, chain };
+
+// Rows of the sampled stack for P persons and S scenes: P·S, or (2P−2)·S for a chain of P > 2.
+int64_t group_rows(Group group, int64_t persons, int64_t S);
+
 class CoupledDenoiser : public Denoiser {
  public:
   // text (S, clip_dim) and uncond (S flags, or empty) are shared by the persons. block = false:
@@ -33,6 +51,8 @@ class CoupledDenoiser : public Denoiser {
   // A block with block_words reads the prompts' bag of words (S, |V|) (ComMdm::bag_of_words);
   // without, zeros.
   void set_words(Tensor words) { words_ = std::move(words); }
+  // Group::chain (block, P > 2): x_t holds chain_rows(P, S) rows; see Group.
+  void set_group(Group group) { group_ = group; }
 
  private:
   const nn::ComMdm& model_;
@@ -42,6 +62,9 @@ class CoupledDenoiser : public Denoiser {
   bool block_;
   Tensor canon_;
   Tensor words_;
+  Group group_ = Group::mean;
+
+  Tensor predict_chain(const Tensor& x_t, const std::vector<int64_t>& t);
 };
 
 // The canon numbers of the identity pose (no rotation, at the origin): (c0, c1, c2, c3) = (0.1, 0, 0, 0).
@@ -57,8 +80,14 @@ struct MultiPersonOptions {
   uint64_t seed = 0;
   bool block = true;     // false: the frozen priors without the block (the baseline)
   Tensor canon;          // block = false, text mode: (P·S, 4) canon numbers to use (default identity)
+  Group group = Group::chain;  // P > 2 with the block (text mode): see Group
   ProgressFn progress;
 };
+
+// A sampled chain ((2P−2)·S rows, Group::chain, P > 2) -> the P persons' rows (P·S, 1+T, F), their
+// canon frames replaced by the star frames of data::chain_canons (in the diffusion's space), so
+// that persons_to_motion_file places the scene link by link.
+Tensor chain_to_star(const nn::Mdm& model, const Tensor& z, int64_t persons);
 
 // Text to P persons: every prompt gives `samples` scenes; one prompt conditions every person.
 // Guidance 1 as the original (no classifier-free guidance). Throws for an empty prompt, a model

@@ -159,6 +159,17 @@ TEST_F(TwoPersonCli, TheBuiltInBlocksRunWithTheBuiltInPrior) {
   ASSERT_EQ(run("two-person --text \"three people walk side by side\" --persons 3 --seconds 2 --steps 5 --out " +
                 path("t3.h5"), out), 0) << out;
   EXPECT_EQ(data::read_motion_file(path("t3.h5")).num_persons(), 3);
+  // A chain of pairs is the default grouping; the mean of the others is the other one.
+  for (const char* g : {"chain", "mean"})
+    ASSERT_EQ(run(std::string("two-person --text \"three people walk side by side\" --persons 3 --seconds 2 --steps 5 "
+                              "--group ") + g + " --out " + path(std::string("t3_") + g + ".h5"), out), 0) << out;
+  const Tensor chain = data::read_motion_file(path("t3.h5")).joints;
+  EXPECT_EQ(data::read_motion_file(path("t3_chain.h5")).joints.to_vector(), chain.to_vector());
+  EXPECT_NE(data::read_motion_file(path("t3_mean.h5")).joints.to_vector(), chain.to_vector());
+  EXPECT_NE(run("two-person --text hi --persons 3 --group ring --out " + path("x.h5"), out), 0);
+  EXPECT_NE(out.find("ring"), std::string::npos) << out;
+  EXPECT_NE(run("two-person --text hi --group mean --out " + path("x.h5"), out), 0);
+  EXPECT_NE(out.find("--persons"), std::string::npos) << out;
 }
 
 }  // namespace

@@ -516,6 +516,43 @@ TEST(Canon, SwappedFramesPlaceThePairAtAnyRelativeYaw) {
   EXPECT_GT(placement_error(orig, naive, 0), 0.1);
 }
 
+// A chain of three links at generic yaws: the star frames place every person where placing it link by
+// link into its predecessor's axes does; one link places person 1 as the link itself.
+TEST(Canon, ChainCanonsComposeTheLinks) {
+  Generator g(9);
+  auto frame = [](double yaw_deg, float x, float z) {
+    const double a = yaw_deg * std::numbers::pi / 180.0;
+    return encode_canon(Tensor::from_vector(Shape{9}, {static_cast<float>(std::cos(a)), 0, static_cast<float>(std::sin(a)), 0, 1, 0, x, 0, z}));
+  };
+  const std::vector<std::array<Tensor, 2>> links = {{frame(37, 0.4f, -1.2f), frame(110, -0.7f, 0.9f)},
+                                                    {frame(-20, 1.1f, 0.3f), frame(75, 0.2f, -0.5f)},
+                                                    {frame(160, -0.3f, 2.0f), frame(10, 0.8f, 0.1f)}};
+  const std::vector<Tensor> star = chain_canons(links);
+  ASSERT_EQ(star.size(), 4u);
+  const CanonPose id = decode_canon(star[0]);
+  EXPECT_EQ(id.rotation, (std::array<float, 9>{1, 0, 0, 0, 1, 0, 0, 0, 1}));
+  EXPECT_EQ(id.translation, (std::array<float, 3>{0, 0, 0}));
+  for (size_t k = 1; k <= links.size(); ++k) {
+    Tensor x = Tensor::empty(Shape{3, kJoints, 3});
+    g.normal(x.data(), x.numel());
+    Tensor nested = x;
+    for (size_t j = k; j >= 1; --j) nested = place_person1(nested, links[j - 1][0], links[j - 1][1]);
+    const Tensor direct = place_person1(x, star[0], star[k]);
+    double err = 0;
+    for (int64_t i = 0; i < x.numel(); ++i) err = std::max(err, std::abs(double{direct.data()[i]} - nested.data()[i]));
+    EXPECT_LT(err, 1e-5) << "person " << k;  // float rounding of metres-sized coordinates
+    // Not the star placement of the link frames themselves (the chain is not a star around person 0).
+    if (k > 1) {
+      const Tensor star_link = place_person1(x, links[0][0], links[k - 1][1]);
+      double off = 0;
+      for (int64_t i = 0; i < x.numel(); ++i) off = std::max(off, std::abs(double{star_link.data()[i]} - nested.data()[i]));
+      EXPECT_GT(off, 0.1) << "person " << k;
+    }
+  }
+  EXPECT_EQ(chain_canons({}).size(), 1u);
+  expect_error([&] { chain_canons({{Tensor::zeros(Shape{2}), frame(0, 0, 0)}}); }, {"chain_canons", "4 values"});
+}
+
 // With order_by_side no item's persons could be swapped to put person 1 further to person 0's +x
 // side by more than the margin; the side-by-side pairs (one way round in the files, the other in
 // the mirrors) are swapped in some items, and an item's frames are its persons' in the new order.

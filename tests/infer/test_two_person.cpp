@@ -5,6 +5,8 @@
 // frames, the /canon motion-file field, the corpus pairs as a motion file, and the errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include "data/motion_repr.h"
@@ -94,6 +96,109 @@ TEST_F(TwoPerson, CoupledDenoiserIsTheModelOnStackedPersons) {
   testing::expect_error([&] { alone.predict_x0(x, {30, 30, 31, 31}); }, {"different steps"});
 }
 
+// The largest absolute difference of two tensors of one shape.
+double max_diff(const Tensor& a, const Tensor& b) {
+  EXPECT_EQ(a.shape(), b.shape());
+  double m = 0;
+  for (int64_t i = 0; i < std::min(a.numel(), b.numel()); ++i)
+    m = std::max(m, std::abs(double{a.data()[i]} - double{b.data()[i]}));
+  return m;
+}
+Tensor frames(const Tensor& x, int64_t from, int64_t n) { return narrow(x, 1, from, n).clone(); }
+
+// Group::chain: each link is the pair block on (person k−1 with its canon for link k, person k), as
+// forward_persons gives it for that pair alone; the ends take their one link's x̂0, a middle person
+// the mean of its two links' motion and each link's canon in its own row. With P = 2 the chain is
+// the pair bit for bit.
+TEST_F(TwoPerson, AChainRunsThePairBlockOnEachLink) {
+  NoGradGuard no_grad;
+  const int64_t S = 2, T1 = 7, T = T1 - 1, F = com_->config.input_feats();
+  const Tensor text = testing::rand_input(Shape{S, com_->config.clip_dim}, 1, false);
+  {
+    const Tensor x = testing::rand_input(Shape{2 * S, T1, F}, 4, false);
+    infer::CoupledDenoiser mean(*com_, 2, text), chain(*com_, 2, text);
+    chain.set_group(infer::Group::chain);
+    EXPECT_EQ(infer::group_rows(infer::Group::chain, 2, S), 2 * S);
+    EXPECT_EQ(chain.predict_x0(x, std::vector<int64_t>(4, 30)).to_vector(),
+              mean.predict_x0(x, std::vector<int64_t>(4, 30)).to_vector());
+  }
+  // The links run batched (L·S rows) in predict_x0 and one at a time (S rows) here; the kernels may
+  // block the rows differently, so the two agree to float rounding of O(1) outputs, not bitwise.
+  constexpr double kTol = 1e-5;
+  for (int64_t P : {3, 4}) {
+    const int64_t R = infer::group_rows(infer::Group::chain, P, S);
+    ASSERT_EQ(R, (2 * P - 2) * S);
+    EXPECT_EQ(infer::group_rows(infer::Group::mean, P, S), P * S);
+    const Tensor x = testing::rand_input(Shape{R, T1, F}, 20 + P, false);
+    infer::CoupledDenoiser d(*com_, P, text);
+    d.set_group(infer::Group::chain);
+    const Tensor y = d.predict_x0(x, std::vector<int64_t>(static_cast<size_t>(R), 30));
+    ASSERT_EQ(y.shape(), x.shape());
+    std::vector<std::vector<Tensor>> link;  // link[k − 1] = {first, second}
+    for (int64_t k = 1; k < P; ++k) {
+      const Tensor canon_row = rows(x, k == 1 ? 0 : (P + k - 2) * S, S);
+      const Tensor first = concat({frames(canon_row, 0, 1), frames(rows(x, (k - 1) * S, S), 1, T)}, 1);
+      link.push_back(com_->forward_persons({first, rows(x, k * S, S)}, IndexTensor(Shape{S}, {30, 30}), text));
+    }
+    EXPECT_LT(max_diff(rows(y, 0, S), link[0][0]), kTol) << P;
+    EXPECT_LT(max_diff(rows(y, (P - 1) * S, S), link[static_cast<size_t>(P - 2)][1]), kTol) << P;
+    for (int64_t k = 1; k + 1 < P; ++k) {
+      const auto& in = link[static_cast<size_t>(k - 1)][1];
+      const auto& out = link[static_cast<size_t>(k)][0];
+      const Tensor motion = frames(mul(add(in, out), 0.5f), 1, T);
+      for (int64_t r : {k * S, (P + k - 1) * S}) EXPECT_LT(max_diff(frames(rows(y, r, S), 1, T), motion), kTol) << P << k;
+      EXPECT_LT(max_diff(frames(rows(y, k * S, S), 0, 1), frames(in, 0, 1)), kTol) << P << k;
+      EXPECT_LT(max_diff(frames(rows(y, (P + k - 1) * S, S), 0, 1), frames(out, 0, 1)), kTol) << P << k;
+    }
+  }
+  // Who reads whom (P = 3): person 0 reads only person 1; the extra row's motion frames are not read,
+  // its canon frame is (person 1 as the first of link 2).
+  const int64_t P = 3, R = 4 * S;
+  infer::CoupledDenoiser d(*com_, P, text);
+  d.set_group(infer::Group::chain);
+  const Tensor x = testing::rand_input(Shape{R, T1, F}, 31, false);
+  const Tensor y = d.predict_x0(x, std::vector<int64_t>(R, 30));
+  auto changed = [&](int64_t row, int64_t from, int64_t n) {
+    Tensor x2 = x.clone();
+    for (int64_t r = row; r < row + S; ++r)
+      for (int64_t i = from * F; i < (from + n) * F; ++i) x2.data()[r * T1 * F + i] += 0.5f;
+    return d.predict_x0(x2, std::vector<int64_t>(R, 30));
+  };
+  const Tensor person2 = changed(2 * S, 0, T1), extra_motion = changed(3 * S, 1, T), extra_canon = changed(3 * S, 0, 1);
+  EXPECT_EQ(rows(person2, 0, S).to_vector(), rows(y, 0, S).to_vector());
+  EXPECT_NE(rows(person2, S, S).to_vector(), rows(y, S, S).to_vector());
+  EXPECT_EQ(extra_motion.to_vector(), y.to_vector());
+  EXPECT_EQ(rows(extra_canon, 0, S).to_vector(), rows(y, 0, S).to_vector());
+  EXPECT_NE(rows(extra_canon, 2 * S, S).to_vector(), rows(y, 2 * S, S).to_vector());
+  testing::expect_error([&] { d.predict_x0(narrow(x, 0, 0, 3 * S), std::vector<int64_t>(3 * S, 30)); },
+                        {"expected x_t of shape (8, 1+T"});
+}
+
+// chain_to_star keeps the persons' rows and gives them the star frames of the links it reads: link 1
+// (person 0's row, person 1's), link 2 (person 1's extra row, person 2's).
+TEST_F(TwoPerson, AChainIsPlacedLinkByLink) {
+  const int64_t S = 2, T = 4, F = com_->config.input_feats(), P = 3;
+  Tensor z = testing::rand_input(Shape{4 * S, 1 + T, F}, 12, false);
+  for (int64_t r = 0; r < 4 * S; ++r) {
+    float* c = z.data() + r * (1 + T) * F;
+    std::fill_n(c, F, 0.0f);
+    c[0] = 0.1f * std::cos(0.7f * r), c[1] = 0.1f * std::sin(0.7f * r), c[2] = 0.03f * r, c[3] = 0.05f - 0.02f * r;
+  }
+  const Tensor star = infer::chain_to_star(*com_, z, P);
+  ASSERT_EQ(star.shape(), (Shape{P * S, 1 + T, F}));
+  EXPECT_EQ(frames(star, 1, T).to_vector(), frames(rows(z, 0, P * S), 1, T).to_vector());
+  auto canon = [&](const Tensor& x, int64_t row) { return frames(rows(x, row, 1), 0, 1).reshape(Shape{F}).clone(); };
+  for (int64_t s = 0; s < S; ++s) {
+    const std::vector<Tensor> want =
+        data::chain_canons({{canon(z, s), canon(z, S + s)}, {canon(z, 3 * S + s), canon(z, 2 * S + s)}});
+    for (int64_t p = 0; p < P; ++p)
+      for (int64_t i = 0; i < F; ++i)
+        EXPECT_EQ(star.data()[((p * S + s) * (1 + T)) * F + i], i < 4 ? want[static_cast<size_t>(p)].data()[i] : 0.0f)
+            << s << " " << p << " " << i;
+  }
+  testing::expect_error([&] { infer::chain_to_star(*com_, z, 2); }, {"P > 2"});
+}
+
 TEST_F(TwoPerson, EachPersonReadsTheOthersOnlyThroughTheBlock) {
   NoGradGuard no_grad;
   const int64_t S = 1, T1 = 6, F = com_->config.input_feats();
@@ -127,9 +232,26 @@ TEST_F(TwoPerson, TextSamplingLayoutAndDeterminism) {
   o.seed = 8;
   EXPECT_NE(infer::multi_person_text(*com_, {"a person walks"}, o).joints.to_vector(),
             infer::multi_person_text(*com_, {"a person walks"}, options()).joints.to_vector());
-  // Three persons from the pair-trained block.
+  // Three persons from the pair-trained block: a chain by default, the same with 1 and 2 threads,
+  // each person placed through its star frame (person 0 the identity pose); the mean differs.
   o.persons = 3, o.samples = 1;
-  EXPECT_EQ(infer::multi_person_text(*com_, {"three people walk"}, o).joints.shape(), (Shape{1, 3, 12, 22, 3}));
+  set_num_threads(1);
+  const data::MotionFile c1 = infer::multi_person_text(*com_, {"three people walk"}, o);
+  set_num_threads(2);
+  const data::MotionFile c2 = infer::multi_person_text(*com_, {"three people walk"}, o);
+  set_num_threads(threads);
+  EXPECT_EQ(c1.joints.shape(), (Shape{1, 3, 12, 22, 3}));
+  EXPECT_EQ(c1.joints.to_vector(), c2.joints.to_vector());
+  EXPECT_EQ(std::vector<float>(c1.canon.data(), c1.canon.data() + 4), (std::vector<float>{0.1f, 0, 0, 0}));
+  for (int64_t p = 0; p < 3; ++p) {
+    const Tensor own = data::recover_from_ric(Tensor::from_vector(
+        Shape{12, 263}, std::vector<float>(c1.features.data() + p * 12 * 263, c1.features.data() + (p + 1) * 12 * 263)));
+    const Tensor placed = data::place_person1(own.reshape(Shape{12, 22, 3}), narrow(c1.canon, 1, 0, 1).clone(),
+                                              narrow(c1.canon, 1, p, 1).clone());
+    EXPECT_LT(max_diff(placed, data::motion_joints(c1, 0, p)), 1e-5) << p;
+  }
+  o.group = infer::Group::mean;
+  EXPECT_NE(infer::multi_person_text(*com_, {"three people walk"}, o).joints.to_vector(), c1.joints.to_vector());
   // The motion file keeps /canon.
   const fs::path out = dir_ / "two.h5";
   data::write_motion_file(out.string(), a);
