@@ -195,6 +195,9 @@ void add_train(CLI::App& app) {
                 "the original, which keeps the files' order)");
   com->add_flag("--no-mirrors", m->no_mirrors, "Leave the mirrored sequences out of training (the original trains on "
                 "them too; a mirror swaps the hands and the side a pair stands or passes on)");
+  com->add_flag("--text-from-start", m->text_from_start, "Text mode: start every training window at the sequence's "
+                "first frame, where sampling starts an interaction (its length still random; not in the original, "
+                "whose windows start anywhere)");
   com->add_flag("--zero-canon-head", m->zero_canon_head, "Start the canon head at zero and the block's bag of words "
                 "at an embedding's scale (a fresh run; repeat it with --resume, which checks the run's record; not in the "
                 "original, which initialises both as PyTorch does)");

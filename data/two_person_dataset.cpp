@@ -373,7 +373,9 @@ TwoPersonDataset::Item TwoPersonDataset::get(int64_t index, Generator& rng) cons
     frames = frames / opt_.unit_length * opt_.unit_length;
     padded = opt_.max_motion_length;
   }
-  const auto offset = static_cast<int64_t>(uniform_below(rng, static_cast<uint64_t>(T - frames + 1)));
+  const auto offset = opt_.mode == TwoPersonMode::text && opt_.text_from_start
+                          ? int64_t{0}
+                          : static_cast<int64_t>(uniform_below(rng, static_cast<uint64_t>(T - frames + 1)));
 
   Item item;
   item.person_id = cur;

@@ -128,6 +128,10 @@ struct TwoPersonOptions {
   // corpus (and its mirrors) puts either way round, comes in one order. Pairs whose side does not
   // change with the order (facing each other, or in line) keep the files' order.
   bool order_by_side = false;
+  // Ours (false: the original, whose text windows start at a random frame): text mode only, every
+  // window starts at the sequence's first frame (its length still random), as text-to-two-person
+  // sampling starts an interaction from its beginning.
+  bool text_from_start = false;
   std::string mean_path;  // empty: <root>/Mean.npy (the HumanML3D statistics)
   std::string std_path;   // empty: <root>/Std.npy
   // Given (F each): used instead of any file. A model's own normalisation: the block must see data
@@ -179,8 +183,8 @@ class TwoPersonDataset {
   const Tensor& std_dev() const { return std_; }
 
   // Item `index` is sequence index % num_sequences(). Draws: the current person, then the crop
-  // (and for text mode the length), then the caption. The canon frames are the sequence's, or
-  // with canon_at_crop the window's.
+  // (and for text mode the length; with text_from_start no start is drawn), then the caption.
+  // The canon frames are the sequence's, or with canon_at_crop the window's.
   Item get(int64_t index, Generator& rng) const;
   Batch sample_batch(std::span<const int64_t> indices, Generator& rng) const;
   std::vector<int64_t> epoch_order(uint64_t seed, int64_t epoch) const;

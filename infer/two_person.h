@@ -51,7 +51,7 @@ class CoupledDenoiser : public Denoiser {
   // A block with block_words reads the prompts' bag of words (S, |V|) (ComMdm::bag_of_words);
   // without, zeros.
   void set_words(Tensor words) { words_ = std::move(words); }
-  // Group::chain (block, P > 2): x_t holds chain_rows(P, S) rows; see Group.
+  // Group::chain (block, P > 2): x_t holds group_rows(chain, P, S) rows; see Group.
   void set_group(Group group) { group_ = group; }
 
  private:
@@ -80,7 +80,8 @@ struct MultiPersonOptions {
   uint64_t seed = 0;
   bool block = true;     // false: the frozen priors without the block (the baseline)
   Tensor canon;          // block = false, text mode: (P·S, 4) canon numbers to use (default identity)
-  Group group = Group::chain;  // P > 2 with the block (text mode): see Group
+  Group group = Group::chain;  // P > 2 with the block, text mode: see Group (prefix completion reads
+                               // the mean: its file's canon frames are a star around person 0)
   ProgressFn progress;
 };
 

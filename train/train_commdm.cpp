@@ -221,6 +221,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   PM_CHECK(opt.pair_joint_weight >= 0, "train commdm: --pair-joint-weight must be >= 0, got ", opt.pair_joint_weight);
   PM_CHECK(opt.mode == "text" || !opt.order_by_side, "train commdm: --order-by-side needs text mode (prefix completion "
            "reads the persons in its file's order)");
+  PM_CHECK(opt.mode == "text" || !opt.text_from_start, "train commdm: --text-from-start needs text mode (prefix "
+           "windows are crops of a fixed length)");
   PM_CHECK(opt.pair_root_weight >= 0, "train commdm: --pair-root-weight must be >= 0, got ", opt.pair_root_weight);
   data::TwoPersonOptions dopt;
   dopt.mode = opt.mode == "text" ? data::TwoPersonMode::text : data::TwoPersonMode::prefix;
@@ -228,6 +230,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   dopt.canon_at_crop = opt.canon_at_crop;
   dopt.order_by_side = opt.order_by_side;
   dopt.mirrored = !opt.no_mirrors;
+  dopt.text_from_start = opt.text_from_start;
   PM_CHECK(opt.mode == "text" || (opt.prefix >= 0 && opt.prefix < dopt.prefix_frames), "train commdm: the prefix must be in [0, ",
            dopt.prefix_frames, "), got ", opt.prefix);
   std::unique_ptr<nn::ComMdm> model;
@@ -243,6 +246,7 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
   if (opt.canon_at_crop) settings["canon_at_crop"] = true;                 // absent: the sequence's frames
   if (opt.order_by_side) settings["order_by_side"] = true;                 // absent: the files' order
   if (opt.no_mirrors) settings["no_mirrors"] = true;                       // absent: the mirrors too
+  if (opt.text_from_start) settings["text_from_start"] = true;             // absent: random window starts
   if (opt.zero_canon_head) settings["zero_canon_head"] = true;             // absent: PyTorch's initialisation
   if (!opt.init_block.empty()) settings["init_block"] = opt.init_block;    // absent: a fresh block
   const Precision prior_precision = parse_precision(opt.prior_precision);
@@ -275,6 +279,8 @@ TrainResult train_commdm(const ComMdmTrainOptions& opt) {
     if (!stored.contains("order_by_side")) stored["order_by_side"] = false;
     now["no_mirrors"] = opt.no_mirrors;
     if (!stored.contains("no_mirrors")) stored["no_mirrors"] = false;
+    now["text_from_start"] = opt.text_from_start;
+    if (!stored.contains("text_from_start")) stored["text_from_start"] = false;
     now["zero_canon_head"] = opt.zero_canon_head;
     if (!stored.contains("zero_canon_head")) stored["zero_canon_head"] = false;
     now["init_block"] = opt.init_block;  // as given: repeat it with --resume, or leave it out if the run did

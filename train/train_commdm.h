@@ -60,6 +60,12 @@ struct ComMdmTrainOptions {
   // on, so with the mirrors a handshake's placement is one of two, whose mean no handshake has.
   // Stored in the run's record.
   bool no_mirrors = false;
+  // Ours (false, the original's random window start): data::TwoPersonOptions::text_from_start, every
+  // text window from the sequence's first frame, where text-to-two-person sampling starts (so the
+  // canon the block learns for a caption is where the interaction begins: with random starts a
+  // hug's windows begin anywhere from 2.1 m apart to the embrace). Text mode only. Stored in the
+  // run's record.
+  bool text_from_start = false;
   // Ours (false: PyTorch's default initialisation, the original's): a fresh run starts canon_out at
   // zero (the canon prediction starts at 0, the pair's centre, instead of default-initialised
   // weights' outputs of about ±0.6 in the diffusion's space, six times the corpus's canon numbers)

@@ -553,6 +553,37 @@ TEST(Canon, ChainCanonsComposeTheLinks) {
   expect_error([&] { chain_canons({{Tensor::zeros(Shape{2}), frame(0, 0, 0)}}); }, {"chain_canons", "4 values"});
 }
 
+// text_from_start: every text item is its sequence's first frames (both persons, with the
+// sequence's own canon frames), its length still drawn; without, some items start later.
+TEST(TwoPersonDataset, TextFromStartStartsEveryWindowAtTheFirstFrame) {
+  TempDir dir;
+  synth_pairs(dir, 4, 4, 0, 0);
+  for (bool from_start : {true, false}) {
+    TwoPersonOptions o;
+    o.mode = TwoPersonMode::text, o.replicas = 8, o.text_from_start = from_start, o.canon_at_crop = true;
+    const TwoPersonDataset ds(dir.path.string(), {"train"}, o);
+    Generator rng(6);
+    int64_t later = 0;
+    std::set<int64_t> lengths;
+    for (int64_t i = 0; i < ds.size(); ++i) {
+      const TwoPersonDataset::Item it = ds.get(i, rng);
+      const int64_t q = i % ds.num_sequences(), n = it.length - 1;
+      lengths.insert(n);
+      bool at_start = true;
+      for (int k = 0; k < 2; ++k) {
+        const Tensor& m = k == 0 ? it.motion : it.other_motion;
+        const int p = k == 0 ? it.person_id : 1 - it.person_id;
+        at_start = at_start && std::equal(m.data() + F, m.data() + (1 + n) * F, ds.motion(q, p).data()) &&
+                   std::equal(m.data(), m.data() + F, ds.canon_frame(q, p).data());
+      }
+      if (from_start) ASSERT_TRUE(at_start) << i;
+      later += !at_start;
+    }
+    EXPECT_GT(lengths.size(), 1u);  // lengths are still drawn
+    if (!from_start) EXPECT_GT(later, ds.size() / 2);
+  }
+}
+
 // With order_by_side no item's persons could be swapped to put person 1 further to person 0's +x
 // side by more than the margin; the side-by-side pairs (one way round in the files, the other in
 // the mirrors) are swapped in some items, and an item's frames are its persons' in the new order.

@@ -400,6 +400,21 @@ TEST_F(TrainComMdm, OrderBySideAndNoMirrorsAreStoredChangeTheDataAndMustMatchToR
   other = options("prefix.h5", 1);
   other.mode = "prefix", other.order_by_side = true;
   testing::expect_error([&] { train::train_commdm(other); }, {"--order-by-side needs text mode"});
+  // --text-from-start: the same, and text mode only.
+  train::ComMdmTrainOptions start = options("start.h5", 4);
+  start.data = path("families"), start.mode = "text", start.text_from_start = true;
+  train::train_commdm(start);
+  EXPECT_NE(w0, tensors(nn::load_checkpoint(start.out).state_dict));
+  EXPECT_FALSE(rec.contains("text_from_start"));
+  EXPECT_EQ(nn::load_checkpoint(start.out).config.at("train_commdm").at("text_from_start"), true);
+  other = start;
+  other.steps = 6, other.resume = true, other.text_from_start = false;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--text-from-start: the run used true, this run asks for false"});
+  other.text_from_start = true;
+  EXPECT_EQ(train::train_commdm(other).step, 6);
+  other = options("prefix2.h5", 1);
+  other.mode = "prefix", other.text_from_start = true;
+  testing::expect_error([&] { train::train_commdm(other); }, {"--text-from-start needs text mode"});
 }
 
 // --zero-canon-head: canon_out starts at zero, so after one AdamW step (at most lr per weight) it is
