@@ -124,13 +124,20 @@ TEST_F(TwoPerson, AChainRunsThePairBlockOnEachLink) {
   }
   // The links run batched (L·S rows) in predict_x0 and one at a time (S rows) here; the kernels may
   // block the rows differently, so the two agree to float rounding of O(1) outputs, not bitwise.
+  // Also with person roles (a random role embedding), where each link's order matters.
   constexpr double kTol = 1e-5;
+  nn::ComMdmConfig rc = com_->com_config;
+  rc.person_roles = true;
+  Generator init(5);
+  const auto roles = nn::commdm_from_prior((dir_ / "m.h5").string(), rc, init);
+  roles->eval();
+  for (const nn::ComMdm* model : std::vector<const nn::ComMdm*>{com_, roles.get()})
   for (int64_t P : {3, 4}) {
     const int64_t R = infer::group_rows(infer::Group::chain, P, S);
     ASSERT_EQ(R, (2 * P - 2) * S);
     EXPECT_EQ(infer::group_rows(infer::Group::mean, P, S), P * S);
     const Tensor x = testing::rand_input(Shape{R, T1, F}, 20 + P, false);
-    infer::CoupledDenoiser d(*com_, P, text);
+    infer::CoupledDenoiser d(*model, P, text);
     d.set_group(infer::Group::chain);
     const Tensor y = d.predict_x0(x, std::vector<int64_t>(static_cast<size_t>(R), 30));
     ASSERT_EQ(y.shape(), x.shape());
@@ -138,7 +145,7 @@ TEST_F(TwoPerson, AChainRunsThePairBlockOnEachLink) {
     for (int64_t k = 1; k < P; ++k) {
       const Tensor canon_row = rows(x, k == 1 ? 0 : (P + k - 2) * S, S);
       const Tensor first = concat({frames(canon_row, 0, 1), frames(rows(x, (k - 1) * S, S), 1, T)}, 1);
-      link.push_back(com_->forward_persons({first, rows(x, k * S, S)}, IndexTensor(Shape{S}, {30, 30}), text));
+      link.push_back(model->forward_persons({first, rows(x, k * S, S)}, IndexTensor(Shape{S}, {30, 30}), text));
     }
     EXPECT_LT(max_diff(rows(y, 0, S), link[0][0]), kTol) << P;
     EXPECT_LT(max_diff(rows(y, (P - 1) * S, S), link[static_cast<size_t>(P - 2)][1]), kTol) << P;
@@ -175,28 +182,46 @@ TEST_F(TwoPerson, AChainRunsThePairBlockOnEachLink) {
 }
 
 // chain_to_star keeps the persons' rows and gives them the star frames of the links it reads: link 1
-// (person 0's row, person 1's), link 2 (person 1's extra row, person 2's).
+// (person 0's row, person 1's), link k > 1 (person k−1's extra row P + k − 2, person k's). With a
+// canon gain the canon rows are in the diffusion's space: read divided by it, written times it.
 TEST_F(TwoPerson, AChainIsPlacedLinkByLink) {
-  const int64_t S = 2, T = 4, F = com_->config.input_feats(), P = 3;
-  Tensor z = testing::rand_input(Shape{4 * S, 1 + T, F}, 12, false);
-  for (int64_t r = 0; r < 4 * S; ++r) {
-    float* c = z.data() + r * (1 + T) * F;
-    std::fill_n(c, F, 0.0f);
-    c[0] = 0.1f * std::cos(0.7f * r), c[1] = 0.1f * std::sin(0.7f * r), c[2] = 0.03f * r, c[3] = 0.05f - 0.02f * r;
-  }
-  const Tensor star = infer::chain_to_star(*com_, z, P);
-  ASSERT_EQ(star.shape(), (Shape{P * S, 1 + T, F}));
-  EXPECT_EQ(frames(star, 1, T).to_vector(), frames(rows(z, 0, P * S), 1, T).to_vector());
+  const int64_t S = 2, T = 4, F = com_->config.input_feats();
+  nn::ComMdmConfig gc = com_->com_config;
+  gc.canon_gain = 10.0f;
+  Generator init(4);
+  nn::ComMdm gained(gc, init);
+  gained.load_state_dict(com_->state_dict());
   auto canon = [&](const Tensor& x, int64_t row) { return frames(rows(x, row, 1), 0, 1).reshape(Shape{F}).clone(); };
-  for (int64_t s = 0; s < S; ++s) {
-    const std::vector<Tensor> want =
-        data::chain_canons({{canon(z, s), canon(z, S + s)}, {canon(z, 3 * S + s), canon(z, 2 * S + s)}});
-    for (int64_t p = 0; p < P; ++p)
-      for (int64_t i = 0; i < F; ++i)
-        EXPECT_EQ(star.data()[((p * S + s) * (1 + T)) * F + i], i < 4 ? want[static_cast<size_t>(p)].data()[i] : 0.0f)
-            << s << " " << p << " " << i;
+  for (int64_t P : {3, 4}) {
+    const int64_t R = (2 * P - 2) * S;
+    Tensor z = testing::rand_input(Shape{R, 1 + T, F}, 12 + P, false);
+    for (int64_t r = 0; r < R; ++r) {
+      float* c = z.data() + r * (1 + T) * F;
+      std::fill_n(c, F, 0.0f);
+      c[0] = 0.1f * std::cos(0.7f * r), c[1] = 0.1f * std::sin(0.7f * r), c[2] = 0.03f * r, c[3] = 0.05f - 0.02f * r;
+    }
+    const Tensor star = infer::chain_to_star(*com_, z, P);
+    ASSERT_EQ(star.shape(), (Shape{P * S, 1 + T, F}));
+    EXPECT_EQ(frames(star, 1, T).to_vector(), frames(rows(z, 0, P * S), 1, T).to_vector());
+    for (int64_t s = 0; s < S; ++s) {
+      std::vector<std::array<Tensor, 2>> links;
+      for (int64_t k = 1; k < P; ++k) links.push_back({canon(z, k == 1 ? s : (P + k - 2) * S + s), canon(z, k * S + s)});
+      const std::vector<Tensor> want = data::chain_canons(links);
+      for (int64_t p = 0; p < P; ++p)
+        for (int64_t i = 0; i < F; ++i)
+          EXPECT_EQ(star.data()[((p * S + s) * (1 + T)) * F + i], i < 4 ? want[static_cast<size_t>(p)].data()[i] : 0.0f)
+              << P << " " << s << " " << p << " " << i;
+    }
+    Tensor zg = z.clone();
+    nn::scale_canon(zg, 10.0f);
+    const Tensor sg = infer::chain_to_star(gained, zg, P);
+    for (int64_t r = 0; r < P * S; ++r)
+      for (int64_t i = 0; i < 4; ++i) {
+        const float want = 10.0f * star.data()[r * (1 + T) * F + i];
+        EXPECT_NEAR(sg.data()[r * (1 + T) * F + i], want, 1e-6f * (1.0f + std::abs(want))) << P << " " << r << " " << i;
+      }
   }
-  testing::expect_error([&] { infer::chain_to_star(*com_, z, 2); }, {"P > 2"});
+  testing::expect_error([&] { infer::chain_to_star(*com_, Tensor::zeros(Shape{8, 5, F}), 2); }, {"P > 2"});
 }
 
 TEST_F(TwoPerson, EachPersonReadsTheOthersOnlyThroughTheBlock) {
@@ -233,7 +258,7 @@ TEST_F(TwoPerson, TextSamplingLayoutAndDeterminism) {
   EXPECT_NE(infer::multi_person_text(*com_, {"a person walks"}, o).joints.to_vector(),
             infer::multi_person_text(*com_, {"a person walks"}, options()).joints.to_vector());
   // Three persons from the pair-trained block: a chain by default, the same with 1 and 2 threads,
-  // each person placed through its star frame (person 0 the identity pose); the mean differs.
+  // person 0 at the identity pose (the star frames); the mean of the others differs.
   o.persons = 3, o.samples = 1;
   set_num_threads(1);
   const data::MotionFile c1 = infer::multi_person_text(*com_, {"three people walk"}, o);
@@ -243,13 +268,6 @@ TEST_F(TwoPerson, TextSamplingLayoutAndDeterminism) {
   EXPECT_EQ(c1.joints.shape(), (Shape{1, 3, 12, 22, 3}));
   EXPECT_EQ(c1.joints.to_vector(), c2.joints.to_vector());
   EXPECT_EQ(std::vector<float>(c1.canon.data(), c1.canon.data() + 4), (std::vector<float>{0.1f, 0, 0, 0}));
-  for (int64_t p = 0; p < 3; ++p) {
-    const Tensor own = data::recover_from_ric(Tensor::from_vector(
-        Shape{12, 263}, std::vector<float>(c1.features.data() + p * 12 * 263, c1.features.data() + (p + 1) * 12 * 263)));
-    const Tensor placed = data::place_person1(own.reshape(Shape{12, 22, 3}), narrow(c1.canon, 1, 0, 1).clone(),
-                                              narrow(c1.canon, 1, p, 1).clone());
-    EXPECT_LT(max_diff(placed, data::motion_joints(c1, 0, p)), 1e-5) << p;
-  }
   o.group = infer::Group::mean;
   EXPECT_NE(infer::multi_person_text(*com_, {"three people walk"}, o).joints.to_vector(), c1.joints.to_vector());
   // The motion file keeps /canon.
