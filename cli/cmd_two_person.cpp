@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -34,7 +33,7 @@ void add_two_person(CLI::App& app) {
   struct Opts {
     infer::MultiPersonOptions m;
     std::vector<std::string> texts;
-    std::string prefix, model;
+    std::string prefix, model, group = "chain";
     double seconds = 0;
     int64_t frames = 0;
     bool no_block = false;
@@ -53,12 +52,11 @@ void add_two_person(CLI::App& app) {
                       ->capture_default_str()
                       ->excludes(prefix_opt)
                       ->check(CLI::Range(int64_t{2}, int64_t{16}));
-  cmd->add_option("--group", o->m.group, "How more than 2 persons meet: chain (person k paired with person k-1, "
-                                         "each pair as the block was trained) or mean (each reads the mean of "
-                                         "the others)")
-      ->transform(CLI::CheckedTransformer(std::map<std::string, infer::Group>{{"chain", infer::Group::chain},
-                                                                               {"mean", infer::Group::mean}}))
-      ->default_str("chain")
+  cmd->add_option("--group", o->group, "How more than 2 persons meet: chain (person k paired with person k-1, "
+                                       "each pair as the block was trained) or mean (each reads the mean of the "
+                                       "others)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"chain", "mean"}))
       ->needs(persons);
   auto* sec = cmd->add_option("--seconds", o->seconds, "Length in seconds (20 fps; default 6 for text, 4 for prefix)")
                   ->check(CLI::PositiveNumber);
@@ -83,6 +81,7 @@ void add_two_person(CLI::App& app) {
     const auto model = load_commdm_model(o->model.empty() ? default_commdm_path(mode) : o->model, mode);
     o->m.frames = o->frames > 0 ? o->frames : static_cast<int64_t>(std::lround((o->seconds > 0 ? o->seconds : prefix ? 4.0 : 6.0) * 20));
     o->m.block = !o->no_block;
+    o->m.group = o->group == "mean" ? infer::Group::mean : infer::Group::chain;
     Progress bar("sampling");
     o->m.progress = bar.callback();
     std::vector<std::string> unknown;
