@@ -106,11 +106,14 @@ Tensor CoupledDenoiser::predict_x0(const Tensor& x_t, const std::vector<int64_t>
 
 Tensor CoupledDenoiser::predict_chain(const Tensor& x_t, const std::vector<int64_t>& t) {
   const int64_t S = text_.size(0), P = persons_, L = P - 1, T = x_t.size(1) - 1;
+  auto with_canon_of = [&](const Tensor& canon_from, const Tensor& motion) {
+    return concat({narrow(canon_from, 1, 0, 1), narrow(motion, 1, 1, T)}, 1);
+  };
   // Link k's first person: person k−1's frames, with its own canon row for that link when k > 1.
   std::vector<Tensor> first, second;
   for (int64_t k = 1; k <= L; ++k) {
     const Tensor prev = person_rows(x_t, k - 1, S);
-    first.push_back(k == 1 ? prev : concat({narrow(person_rows(x_t, P + k - 2, S), 1, 0, 1), narrow(prev, 1, 1, T)}, 1));
+    first.push_back(k == 1 ? prev : with_canon_of(person_rows(x_t, P + k - 2, S), prev));
     second.push_back(person_rows(x_t, k, S));
   }
   const IndexTensor tt(Shape{L * S}, repeat_rows(std::vector<int64_t>(t.begin(), t.begin() + S), L));
@@ -119,9 +122,6 @@ Tensor CoupledDenoiser::predict_chain(const Tensor& x_t, const std::vector<int64
   const std::vector<Tensor> out =
       model_.forward_persons({concat(first, 0), concat(second, 0)}, tt, text, repeat_rows(uncond_, L), {}, {}, words);
   auto link = [&](int side, int64_t k) { return person_rows(out[static_cast<size_t>(side)], k - 1, S); };
-  auto with_canon_of = [&](const Tensor& canon_from, const Tensor& motion) {
-    return concat({narrow(canon_from, 1, 0, 1), narrow(motion, 1, 1, T)}, 1);
-  };
   std::vector<Tensor> persons(static_cast<size_t>(2 * P - 2));
   persons[0] = link(0, 1);
   persons[static_cast<size_t>(L)] = link(1, L);

@@ -387,34 +387,29 @@ TEST_F(TrainComMdm, OrderBySideAndNoMirrorsAreStoredChangeTheDataAndMustMatchToR
   EXPECT_FALSE(rec.contains("no_mirrors"));
   EXPECT_EQ(nn::load_checkpoint(order.out).config.at("train_commdm").at("order_by_side"), true);
   EXPECT_EQ(nn::load_checkpoint(nomirror.out).config.at("train_commdm").at("no_mirrors"), true);
-  train::ComMdmTrainOptions other = order;
-  other.steps = 6, other.resume = true, other.order_by_side = false;
-  testing::expect_error([&] { train::train_commdm(other); }, {"--order-by-side: the run used true, this run asks for false"});
-  other.order_by_side = true;
-  EXPECT_EQ(train::train_commdm(other).step, 6);
-  other = nomirror;
-  other.steps = 6, other.resume = true, other.no_mirrors = false;
-  testing::expect_error([&] { train::train_commdm(other); }, {"--no-mirrors: the run used true, this run asks for false"});
-  other.no_mirrors = true;
-  EXPECT_EQ(train::train_commdm(other).step, 6);
-  other = options("prefix.h5", 1);
-  other.mode = "prefix", other.order_by_side = true;
-  testing::expect_error([&] { train::train_commdm(other); }, {"--order-by-side needs text mode"});
-  // --text-from-start: the same, and text mode only.
+  // A run with `flag` on resumes only with it on, and a prefix-mode run refuses it.
+  auto must_match = [&](const train::ComMdmTrainOptions& run, bool train::ComMdmTrainOptions::*flag,
+                        const std::string& name) {
+    train::ComMdmTrainOptions other = run;
+    other.steps = 6, other.resume = true, other.*flag = false;
+    testing::expect_error([&] { train::train_commdm(other); }, {name + ": the run used true, this run asks for false"});
+    other.*flag = true;
+    EXPECT_EQ(train::train_commdm(other).step, 6) << name;
+    if (name == "--no-mirrors") return;  // no mirrors is fine in prefix mode
+    other = options("prefix_" + name.substr(2) + ".h5", 1);
+    other.mode = "prefix", other.*flag = true;
+    testing::expect_error([&] { train::train_commdm(other); }, {name + " needs text mode"});
+  };
+  must_match(order, &train::ComMdmTrainOptions::order_by_side, "--order-by-side");
+  must_match(nomirror, &train::ComMdmTrainOptions::no_mirrors, "--no-mirrors");
+  // --text-from-start: the same.
   train::ComMdmTrainOptions start = options("start.h5", 4);
   start.data = path("families"), start.mode = "text", start.text_from_start = true;
   train::train_commdm(start);
   EXPECT_NE(w0, tensors(nn::load_checkpoint(start.out).state_dict));
   EXPECT_FALSE(rec.contains("text_from_start"));
   EXPECT_EQ(nn::load_checkpoint(start.out).config.at("train_commdm").at("text_from_start"), true);
-  other = start;
-  other.steps = 6, other.resume = true, other.text_from_start = false;
-  testing::expect_error([&] { train::train_commdm(other); }, {"--text-from-start: the run used true, this run asks for false"});
-  other.text_from_start = true;
-  EXPECT_EQ(train::train_commdm(other).step, 6);
-  other = options("prefix2.h5", 1);
-  other.mode = "prefix", other.text_from_start = true;
-  testing::expect_error([&] { train::train_commdm(other); }, {"--text-from-start needs text mode"});
+  must_match(start, &train::ComMdmTrainOptions::text_from_start, "--text-from-start");
 }
 
 // --zero-canon-head: canon_out starts at zero, so after one AdamW step (at most lr per weight) it is
